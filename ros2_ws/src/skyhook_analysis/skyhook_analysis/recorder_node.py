@@ -24,6 +24,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from skyhook_plant.node_support import EXIT_BAD_PARAMETER, EXIT_RUNTIME_FAILURE, declare, run_node
 from skyhook_plant.quarter_car import ParameterError
+from skyhook_plant.ros_io import ServiceResponder
 from skyhook_plant.topics import RIG_QOS_DEPTH
 
 from .bag import BagError, BagWriter, OfferedQos, message_type
@@ -145,7 +146,9 @@ class Recorder(Node):
         wait_set = None
         wait_size = -1
         try:
+            services = ServiceResponder(self)
             while not self._stop:
+                services.poll()
                 if wait_size != len(self.topics):
                     wait_set = _rclpy.WaitSet(len(self.topics), 0, 0, 0, 0, 0, self.context.handle)
                     wait_size = len(self.topics)

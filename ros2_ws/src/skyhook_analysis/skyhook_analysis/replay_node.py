@@ -27,6 +27,7 @@ from rosgraph_msgs.msg import Clock
 
 from skyhook_plant import topics as rig
 from skyhook_plant.node_support import declare, run_node
+from skyhook_plant.ros_io import ServiceResponder
 from skyhook_plant.quarter_car import ParameterError
 
 from .bag import NS_PER_S, BagError, BagReader, leading_time_ns
@@ -238,7 +239,9 @@ class Replay(Node):
         wall0 = time.monotonic()
         self.get_logger().info(f'playing {", ".join(self.played)} from {cfg.bag} '
                                f'({"own clock, rate " + str(cfg.rate) if cfg.publish_clock else "following " + rig.CLOCK})')
+        services = ServiceResponder(self)
         for message in self.reader.messages(self.played, start_ns=begin_ns, stop_ns=stop_ns):
+            services.poll()
             t = message.log_time_ns
             if cfg.publish_clock:
                 if cfg.rate > 0 and not self._sleep_until(wall0 + (t - begin_ns) / NS_PER_S / cfg.rate):

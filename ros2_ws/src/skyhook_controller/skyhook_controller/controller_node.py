@@ -27,7 +27,7 @@ from skyhook_plant import topics
 from skyhook_plant.messages import RejectCounter, joint_state_problem
 from skyhook_plant.node_support import OK, WARN, DiagnosticsPublisher, PeerWatch, declare, declare_vehicle, run_node
 from skyhook_plant.quarter_car import ParameterError, require_non_negative, require_positive
-from skyhook_plant.ros_io import DirectReader, ignore, rig_qos
+from skyhook_plant.ros_io import DirectReader, ServiceResponder, ignore, rig_qos
 from skyhook_plant.wire import joint_state_template
 
 from .controller_core import ControllerCore
@@ -81,6 +81,7 @@ class ControllerNode(Node):
         self.state_sub = self.create_subscription(JointState, topics.PLANT_STATE, ignore, rig_qos(), raw=True)
         self.command_pub = self.create_publisher(JointState, topics.DAMPER_COMMAND, rig_qos())
         self.diagnostics_pub = DiagnosticsPublisher(self, 'skyhook_controller: controller', diagnostics_period_s)
+        self.service_responder = ServiceResponder(self)
         measure_age = declare(self, 'measure_state_age', False,
                               'subscribe /clock and report the age of the answered states (realtime plant mode)')
         if not isinstance(measure_age, bool):
@@ -124,7 +125,9 @@ class ControllerNode(Node):
         process = self.process
         end_reason = ''
         plant = self.plant_watch
+        services = self.service_responder
         while not stop:
+            services.poll()
             raw = take(sub)
             if raw is None:
                 if self.diagnostics_pub.due():

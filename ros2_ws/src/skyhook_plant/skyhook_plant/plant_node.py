@@ -21,7 +21,7 @@ from .node_support import (ERROR, EXIT_RUNTIME_FAILURE, OK, WARN, DiagnosticsPub
                            flush_publishers, run_node)
 from .plant_core import PlantConfig, PlantCore, RoadSampleBuffer
 from .quarter_car import ParameterError, require_non_negative, require_positive
-from .ros_io import DirectReader, ignore, rig_qos, stamp_to_ns
+from .ros_io import DirectReader, ServiceResponder, ignore, rig_qos, stamp_to_ns
 from .timing import LatenessHistogram
 from .topics import (CLOCK, COMMAND_JOINTS, DAMPER_COMMAND, PLANT_SIGNALS, PLANT_STATE, ROAD_JOINTS, ROAD_PROFILE,
                      SIGNAL_NAMES, STATE_JOINTS)
@@ -101,6 +101,7 @@ class PlantNode(Node):
         self._road_reader = DirectReader(self, [self._road_sub])
         self._command_reader = DirectReader(self, [self._command_sub])
         self._diagnostics = DiagnosticsPublisher(self, 'skyhook_plant: plant')
+        self._service_responder = ServiceResponder(self)
 
         # Per-step messages go in and out as bytes (wire.py): no message objects per step.
         self._clock_wire = ClockWire(serialize_message(Clock()))
@@ -222,6 +223,7 @@ class PlantNode(Node):
         road = self._road.evaluate if not realtime else self._road_clamped
         core.step(road, force, coeff)
         self._road.discard_before(core.time_ns)
+        self._service_responder.poll()
         if core.step_index & 255 == 0 and self._diagnostics.due():
             self._publish_diagnostics()
 
@@ -458,6 +460,7 @@ class PlantNode(Node):
                 missing.append(f'{self._min_state_subscribers} subscriber(s) of {PLANT_STATE}')
             if not missing:
                 return True
+            self._service_responder.poll()
             if time.monotonic() - started > self._startup_timeout_s:
                 self.get_logger().error(f'start-up: still no {", ".join(missing)} after startup_timeout_s = '
                                         f'{self._startup_timeout_s} s')

@@ -20,7 +20,7 @@ from .node_support import (EXIT_RUNTIME_FAILURE, OK, DiagnosticsPublisher, PeerW
                            flush_publishers, run_node)
 from .quarter_car import ParameterError, require_non_negative, require_positive
 from .road import PROFILE_KINDS, make_profile
-from .ros_io import DirectReader, ignore, rig_qos, set_stamp, stamp_to_ns
+from .ros_io import DirectReader, ServiceResponder, ignore, rig_qos, set_stamp, stamp_to_ns
 from .topics import CLOCK, ROAD_JOINTS, ROAD_PROFILE
 
 NS_PER_S = 1_000_000_000
@@ -81,6 +81,7 @@ class RoadNode(Node):
             depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST))
         self._reader = DirectReader(self, [self._clock_sub])
         self._diagnostics = DiagnosticsPublisher(self, 'skyhook_plant: road')
+        self._service_responder = ServiceResponder(self)
         self._msg = JointState(name=list(ROAD_JOINTS))
         self._next_index = 0
         self._clock_ns = 0
@@ -100,6 +101,7 @@ class RoadNode(Node):
                 self.get_logger().error(f'no subscriber on {ROAD_PROFILE} after startup_timeout_s = '
                                         f'{self._startup_timeout_s} s')
                 return EXIT_RUNTIME_FAILURE
+            self._service_responder.poll()
             time.sleep(0.02)
         self._publish_until(self._preview_ns)
         end_ns = None if self._last_index is None else self._last_index * self._period_ns
@@ -107,6 +109,7 @@ class RoadNode(Node):
         while not self._stop:
             # The reader keeps only the newest /clock: one take per poll, not one per step.
             time.sleep(CLOCK_POLL_S)
+            self._service_responder.poll()
             msg = self._reader.take(self._clock_sub)
             advanced = msg is not None and stamp_to_ns(msg.clock) > self._clock_ns
             if advanced:

@@ -7,8 +7,11 @@ going through an executor (about 1.5x the round-trip rate of `spin_once` here).
 
 from __future__ import annotations
 
+import time
+
 import rclpy
 from rclpy import _rclpy_pybind11 as _rclpy
+from rclpy.exceptions import InvalidHandle
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .topics import RIG_QOS_DEPTH
@@ -58,3 +61,41 @@ class DirectReader:
 
 def ignore(_msg) -> None:
     """Callback for subscriptions read through DirectReader."""
+
+
+class ServiceResponder:
+    """Answers a node's pending service requests (its parameter services) without an executor.
+
+    The rig's nodes block on wait sets instead of spinning, so nothing would answer
+    `ros2 param get` or the analysis node's parameter queries. `poll()` is cheap enough to
+    call every step: it serves at most every `interval_s` of wall time.
+    """
+
+    def __init__(self, node, interval_s: float = 0.05):
+        self._node = node
+        self._interval_s = interval_s
+        self._next_s = 0.0
+
+    def poll(self) -> int:
+        """Serve what is pending if `interval_s` has passed; returns the requests answered."""
+        now = time.monotonic()
+        if now < self._next_s:
+            return 0
+        self._next_s = now + self._interval_s
+        return self.serve()
+
+    def serve(self) -> int:
+        """Answer every pending request of every service of the node now."""
+        answered = 0
+        for service in list(self._node.services):
+            while True:
+                try:
+                    with service.handle:
+                        request, header = service.handle.service_take_request(service.srv_type.Request)
+                except (InvalidHandle, TypeError):
+                    break
+                if header is None:
+                    break
+                service.send_response(service.callback(request, service.srv_type.Response()), header)
+                answered += 1
+        return answered
