@@ -61,7 +61,7 @@ def measure_dwell(t_s, road_m, body_m, freq_hz: float, start_s: float, end_s: fl
             halves below which the response counts as steady.
     """
     t_s = np.asarray(t_s, dtype=float)
-    cycles = max(1, math.floor(min(window_s, end_s - start_s) * freq_hz))
+    cycles = max(1, math.floor(min(window_s, end_s - start_s) * freq_hz + 1e-6))  # whole cycles, robust to rounding
     lo = end_s - cycles / freq_hz
     sel = (t_s >= lo - 1e-12) & (t_s < end_s - 1e-12)
     t, road, body = t_s[sel], np.asarray(road_m)[sel], np.asarray(body_m)[sel]
