@@ -1,50 +1,132 @@
-"""The main job's launcher end to end (short sweep): nodes, report, exit codes."""
+"""The main job's launcher end to end (short sweeps): nodes, live analysis, report, replay, exit codes."""
 
 import csv
+import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
+from skyhook_analysis.bag import BagReader
+from skyhook_analysis.discrete_rig import setup_from_parameters
+from skyhook_analysis.launcher import load_parameters
+from skyhook_analysis.node_processes import NodeProcess
+from skyhook_analysis.transmissibility import measure_dwell
+from skyhook_plant import topics
 from skyhook_plant.quarter_car import QuarterCarParams, passive_transmissibility
+from skyhook_plant.road import profile_from_parameters
 
 pytestmark = pytest.mark.integration
 
+E2E_FREQS_HZ = (1.25, 3.0, 8.0, 11.0)
+E2E_DWELL_S = 12.0   # long enough for each dwell to hold 3 s of whole cycles after its transient
 
-def launch(out, *args, timeout_s=180):
+
+def launch(out, *args, timeout_s=300):
     return subprocess.run([sys.executable, '-m', 'skyhook_analysis.launcher', '--out', str(out), *args],
                           capture_output=True, text=True, timeout=timeout_s)
 
 
+@pytest.fixture(scope='module')
+def paper_run(tmp_path_factory):
+    """The paper rig (controller, recorder, analysis) on a short stepped sine, run once for several tests."""
+    out = tmp_path_factory.mktemp('paper_run')
+    freqs = [str(f) for f in E2E_FREQS_HZ]
+    result = launch(out, '--freqs-hz', *freqs, '--dwell-s', str(E2E_DWELL_S))
+    assert result.returncode == 0, result.stderr[-3000:]
+    return out, result, json.loads((out / 'analysis.json').read_text())
+
+
 def test_short_passive_sweep_writes_a_report_that_matches_the_exact_response(tmp_path):
-    result = launch(tmp_path, '--freqs-hz', '2.0', '9.0', '--dwell-s', '8', '-p', 'plant:damper_mode=passive')
+    result = launch(tmp_path, '--freqs-hz', '2.0', '9.0', '--dwell-s', '8', '-p', 'plant:damper_mode=passive',
+                    '--no-record')
     assert result.returncode == 0, result.stderr[-3000:]
     assert (tmp_path / 'report.md').exists() and (tmp_path / 'transmissibility.png').stat().st_size > 10_000
     assert (tmp_path / 'params.yaml').exists() and (tmp_path / 'logs' / 'plant.log').exists()
     rows = list(csv.DictReader(open(tmp_path / 'transmissibility.csv')))
-    assert [float(r['freq_hz']) for r in rows] == [2.0, 9.0]
+    assert [float(r['freq_hz']) for r in rows] == pytest.approx([2.0, 9.0], rel=1e-7)
     p = QuarterCarParams()
     for row in rows:
         exact = float(passive_transmissibility(p, float(row['freq_hz']), p.c_max))
         assert float(row['harmonic_ratio']) == pytest.approx(exact, rel=1e-3)
+        assert float(row['averaging_ratio']) == pytest.approx(exact, rel=1e-9)   # averaging is exact here
+        assert row['steady'] == 'True'
     assert '100.0%' in result.stderr
+    assert 'passive damper, zeta = 0.15' in (tmp_path / 'report.md').read_text()
 
 
-def test_the_paper_rig_with_its_controller_matches_the_offline_replica(tmp_path):
-    result = launch(tmp_path, '--freqs-hz', '1.3', '--dwell-s', '4')
-    assert result.returncode == 0, result.stderr[-3000:]
-    report = (tmp_path / 'report.md').read_text()
+def test_live_transmissibility_agrees_with_the_offline_discretized_model(paper_run):
+    out, result, analysis = paper_run
+    dwells = analysis['dwells']
+    assert [d['freq_hz'] for d in dwells] == pytest.approx(E2E_FREQS_HZ, rel=1e-7)
+    # The offline reference, computed here from the run's parameter file: the same
+    # discretized loop, measured over the last 3 s of each dwell as it was configured.
+    params = load_parameters(out / 'params.yaml')
+    profile = profile_from_parameters(params['road'])
+    sim = setup_from_parameters({**params['plant'], **params['controller']}).simulate(profile, profile.duration_s)
+    road_x, _ = profile.sample(sim.t_s)
+    for i, (d, f) in enumerate(zip(dwells, E2E_FREQS_HZ)):
+        offline = measure_dwell(sim.t_s, road_x, sim.states[:, 2], f, profile.starts_s[i], profile.starts_s[i + 1], 3.0)
+        assert d['harmonic_ratio'] == pytest.approx(offline.harmonic_ratio, rel=5e-3), f
+        assert d['peak_ratio'] == pytest.approx(offline.peak_ratio, rel=5e-3), f
+        assert d['peak_vs_replica'] == 0.0 and d['harmonic_vs_replica'] == 0.0   # lockstep: the very same floats
+        assert np.isfinite(d['harmonic_vs_averaging']) and np.isfinite(d['offline_max_ratio'])
+    report = (out / 'report.md').read_text()
     assert 'paper delay model, tau = 0.01 s' in report
-    assert 'identical to the live run, state for state' in report
-    rows = list(csv.DictReader(open(tmp_path / 'transmissibility.csv')))
-    assert rows[0]['harmonic_ratio'] == rows[0]['offline_harmonic_ratio']
-    assert 'skyhook_controller/controller_node' in result.stderr
+    assert report.count(' %') >= 3 * len(E2E_FREQS_HZ)   # each row: vs DDE, vs averaging, vs passive
+    assert analysis['delay']['realized_s'] == pytest.approx(0.01, abs=1e-9)
+    assert analysis['configuration']['source'] == 'nodes'
+    assert analysis['configuration']['parameters']['controller']['tau_s'] == 0.01
+    assert 'skyhook_analysis/analysis_node' in result.stderr and 'averaging' in result.stderr
+
+
+def test_each_dwell_crosses_the_topic_and_lands_in_the_bag(paper_run):
+    out, _, analysis = paper_run
+    reader = BagReader(out / 'bag')
+    reader.open()
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+    published = [deserialize_message(m.data, JointState) for m in reader.messages([topics.ANALYSIS_TRANSMISSIBILITY])]
+    configs = [deserialize_message(m.data, String) for m in reader.messages([topics.RIG_CONFIGURATION])]
+    reader.close()
+    assert len(published) == len(E2E_FREQS_HZ)
+    assert all(tuple(m.name) == topics.TRANSMISSIBILITY_FIELDS for m in published)
+    index = topics.TRANSMISSIBILITY_FIELDS.index('harmonic_ratio')
+    assert [m.position[index] for m in published] == [d['harmonic_ratio'] for d in analysis['dwells']]
+    assert len(configs) == 1 and json.loads(configs[0].data)['parameters']['plant']['damper_mode'] == 'force'
+
+
+def test_the_replayed_bag_gives_the_same_table_as_the_live_run(paper_run, tmp_path):
+    out, _, live = paper_run
+    replay_topics = [topics.ROAD_PROFILE, topics.PLANT_STATE, topics.PLANT_SIGNALS, topics.DAMPER_COMMAND,
+                     topics.RIG_CONFIGURATION]
+    analysis = NodeProcess('skyhook_analysis', 'analysis_node', tmp_path / 'analysis.log',
+                           {'report_dir': str(tmp_path), 'use_sim_time': True, 'parameter_timeout_s': 60.0})
+    replay = NodeProcess('skyhook_analysis', 'replay', tmp_path / 'replay.log',
+                         {'bag': str(out / 'bag'), 'topics': replay_topics, 'rate': 0.0,
+                          'wait_for_subscribers_s': 30.0})
+    assert replay.wait(120) == 0, replay.log_text()[-2000:]
+    assert analysis.wait(180) == 0, analysis.log_text()[-2000:]
+    replayed = json.loads((tmp_path / 'analysis.json').read_text())
+    assert replayed['configuration']['source'] == 'topic'
+    keys = ('freq_hz', 'peak_ratio', 'harmonic_ratio', 'harmonic_phase_rad', 'steady', 'averaging_ratio',
+            'averaging_stable', 'replica_peak_ratio', 'offline_max_ratio', 'weighted_body_accel_rms_mps2')
+    assert [{k: d[k] for k in keys} for d in replayed['dwells']] == [{k: d[k] for k in keys} for d in live['dwells']]
+    assert replayed['ride'] == live['ride']
 
 
 def test_a_bad_parameter_fails_the_launch_with_the_nodes_message(tmp_path):
     result = launch(tmp_path, '--freqs-hz', '2.0', '--dwell-s', '2', '-p', 'plant:substeps=0')
     assert result.returncode == 1
     assert "parameter 'substeps'" in (tmp_path / 'logs' / 'plant.log').read_text()
+
+
+def test_a_bad_analysis_parameter_fails_the_launch_with_its_message(tmp_path):
+    result = launch(tmp_path, '--freqs-hz', '2.0', '--dwell-s', '2', '-p', 'analysis:window_s=-1')
+    assert result.returncode == 1
+    assert "parameter 'window_s'" in (tmp_path / 'logs' / 'analysis.log').read_text()
 
 
 def test_a_bad_road_is_refused_before_anything_starts(tmp_path):

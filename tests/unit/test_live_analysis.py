@@ -147,3 +147,16 @@ def test_delay_meter_finds_the_transport_delay_from_matching_relative_velocities
 def test_invalid_settings_name_the_parameter(name, value):
     with pytest.raises(ParameterError, match=name):
         AnalysisSettings(**{name: value})
+
+
+def test_ride_metrics_do_not_depend_on_how_the_samples_were_batched():
+    t = np.arange(0, 20.0, 1e-3)
+    rng = np.random.default_rng(3)
+    rows = np.column_stack([t, rng.normal(size=(t.size, 3))])
+    whole = LiveAnalyzer(AnalysisSettings(), STATIC_LOAD_N)
+    whole.add_signals(rows)
+    pieces = LiveAnalyzer(AnalysisSettings(), STATIC_LOAD_N)
+    cuts = np.sort(rng.choice(t.size, 40, replace=False))
+    for part in np.split(rows, cuts):
+        pieces.add_signals(part)
+    assert pieces.ride_summary() == whole.ride_summary()

@@ -23,6 +23,7 @@ setup(
     entry_points={
         'console_scripts': [
             'rig = skyhook_analysis.launcher:main',
+            'analysis_node = skyhook_analysis.analysis_node:main',
             'paper_figures = skyhook_analysis.paper_figures:main',
             'recorder = skyhook_analysis.recorder_node:main',
             'replay = skyhook_analysis.replay_node:main',

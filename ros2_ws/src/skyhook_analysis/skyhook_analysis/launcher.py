@@ -1,8 +1,10 @@
 """The project's own rig launcher, for machines without ros2cli/launch.
 
 Starts the rig's nodes as processes (as `ros2 run` would) from one ROS parameter file,
-shows the sweep's progress, stops every node cleanly at the end or on Ctrl-C, writes
-the run's report and exits non-zero if a node failed. `ros2 launch skyhook_analysis
+shows the sweep's progress, stops every node cleanly at the end or on Ctrl-C, lets the
+analysis node write the run's report, prints its summary table and exits non-zero if a
+node failed. A recorder that fails does not stop the rig (the run goes on unrecorded and
+the launcher exits 1 at the end); any other node that fails stops it. `ros2 launch skyhook_analysis
 rig.launch.py` starts the same nodes from the same file on a full ROS install.
 """
 
@@ -14,7 +16,6 @@ import os
 import random
 import shutil
 import sys
-import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,7 +44,9 @@ ROAD = NodeSpec('skyhook_plant', 'road_node', 'road')
 PLANT = NodeSpec('skyhook_plant', 'plant_node', 'plant')
 CONTROLLER = NodeSpec('skyhook_controller', 'controller_node', 'controller')
 RECORDER = NodeSpec('skyhook_analysis', 'recorder', 'recorder')
+ANALYSIS = NodeSpec('skyhook_analysis', 'analysis_node', 'analysis')
 READY_TIMEOUT_S = 60.0
+REPORT_TIMEOUT_S = 600.0   # the analysis node's report includes the offline numerics
 
 
 def delay_model_settings() -> dict:
@@ -156,48 +159,34 @@ class Progress:
             self._stream.write('\n')
 
 
-class RigCollector:
-    """In-process subscriber that keeps /road/profile and /plant/state for the report and progress."""
+class ClockWatch:
+    """In-process reader of the newest /clock (best effort, depth 1), for the progress bar."""
 
     def __init__(self):
         import rclpy
         from rclpy.node import Node
-        from sensor_msgs.msg import JointState
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
 
-        from skyhook_plant.ros_io import DirectReader, ignore, rig_qos
-        from skyhook_plant.topics import PLANT_STATE, ROAD_PROFILE
+        from skyhook_plant.ros_io import DirectReader, ignore, stamp_to_ns
+        from skyhook_plant.topics import CLOCK
         self._rclpy = rclpy
+        self._stamp_to_ns = stamp_to_ns
         self._context = rclpy.Context()
         rclpy.init(context=self._context)
-        self.node = Node('rig_launcher', context=self._context)
-        self._state_sub = self.node.create_subscription(JointState, PLANT_STATE, ignore, rig_qos())
-        self._road_sub = self.node.create_subscription(JointState, ROAD_PROFILE, ignore, rig_qos())
-        self._reader = DirectReader(self.node, [self._state_sub, self._road_sub])
-        self.state = []   # (stamp ns, x1, x2, x1', x2')
-        self.road = []    # (stamp ns, x_in)
-        self._running = True
-        self._thread = threading.Thread(target=self._loop, daemon=True)
-        self._thread.start()
+        self.node = Node('_rig_launcher', context=self._context)
+        self._sub = self.node.create_subscription(Clock, CLOCK, ignore,
+                                                  QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+        self._reader = DirectReader(self.node, [self._sub])
+        self._sim_ns = 0
 
     @property
     def sim_time_s(self) -> float:
-        return self.state[-1][0] * 1e-9 if self.state else 0.0
-
-    def _loop(self):
-        take = self._reader.take
-        while self._running:
-            self._reader.wait(0.05)
-            while (msg := take(self._state_sub)) is not None:
-                stamp = msg.header.stamp
-                self.state.append((stamp.sec * 10**9 + stamp.nanosec, *msg.position, *msg.velocity))
-            while (msg := take(self._road_sub)) is not None:
-                stamp = msg.header.stamp
-                if msg.position:
-                    self.road.append((stamp.sec * 10**9 + stamp.nanosec, msg.position[0]))
+        while (msg := self._reader.take(self._sub)) is not None:
+            self._sim_ns = max(self._sim_ns, self._stamp_to_ns(msg.clock))
+        return self._sim_ns * 1e-9
 
     def close(self):
-        self._running = False
-        self._thread.join(timeout=2.0)
         self.node.destroy_node()
         self._rclpy.shutdown(context=self._context)
 
@@ -246,7 +235,6 @@ def main(argv=None) -> int:
 def run(args) -> int:
     from skyhook_plant.quarter_car import ParameterError
 
-    from .rig_report import write_report
     config = args.config or default_config_path()
     params = load_parameters(config)
     overrides = {}
@@ -276,7 +264,7 @@ def run(args) -> int:
     record = not args.no_record
     # Start order: the recorder, the controller (it answers whoever asks), then road and plant,
     # which wait for their subscribers; stopped in reverse, so the bag is finished last.
-    specs = ([RECORDER] if record else []) + ([CONTROLLER] if with_controller else []) + [ROAD, PLANT]
+    specs = ([RECORDER] if record else []) + ([CONTROLLER] if with_controller else []) + [ANALYSIS, ROAD, PLANT]
     for spec in specs:
         params.setdefault(spec.name, dict(params.get('**', {})))
     try:
@@ -286,6 +274,7 @@ def run(args) -> int:
     if not math.isfinite(duration_s):
         raise LaunchError('the road has no end: give the road a duration_s for a launched run')
     params['plant']['duration_s'] = duration_s
+    # Subscribers the plant and the road wait for: the analysis, the controller, the recorder.
     params['plant'].setdefault('min_state_subscribers', 1 + with_controller + record)
     params['road'].setdefault('min_subscribers', 2 + record)
 
@@ -301,12 +290,15 @@ def run(args) -> int:
         params['recorder'].update({'output': str(bag), 'use_sim_time': True, 'ready_file': str(ready_file)})
         if with_controller:
             params['recorder']['ready_topics'] = ['/damper/command']
+    params['analysis'].setdefault('report_dir', str(out.resolve()))
+    params['analysis'].setdefault('use_sim_time', True)
     run_params = write_parameters(out / 'params.yaml', {spec.name: params[spec.name] for spec in specs})
     print(f'skyhook rig: {config} -> {out}  (ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]}, '
           f'{duration_s:.1f} s of road)', file=sys.stderr)
-    collector = RigCollector()
+    clock = ClockWatch()
     processes = []
     failed = []
+    recorder_lost = False
     stopped_by_user = False
     try:
         for spec in specs:
@@ -317,20 +309,23 @@ def run(args) -> int:
         progress = Progress(duration_s)
         deadline = time.monotonic() + args.timeout_s
         plant = processes[specs.index(PLANT)]
+        analysis = processes[specs.index(ANALYSIS)]
         while plant.returncode is None:
             if time.monotonic() > deadline:
                 raise LaunchError(f'rig still running after --timeout-s {args.timeout_s} s')
-            for proc in processes:
-                if proc.returncode not in (None, 0):
-                    raise LaunchError(f'{proc.name} exited with code {proc.returncode}; see {proc.log_path}')
-            progress.update(collector.sim_time_s)
+            recorder_lost = _check_processes(processes, recorder_lost)
+            progress.update(clock.sim_time_s)
             time.sleep(0.1)
-        # The plant's last states may still be on their way to the in-process collector.
-        settle_deadline = time.monotonic() + 5.0
-        while collector.sim_time_s < duration_s - 1e-9 and time.monotonic() < settle_deadline:
-            time.sleep(0.05)
-        progress.update(collector.sim_time_s, force=True)
+        progress.update(clock.sim_time_s, force=True)
         progress.close()
+        if plant.returncode != 0:
+            raise LaunchError(f'plant exited with code {plant.returncode}; see {plant.log_path}')
+        # The analysis node finishes by itself once the plant has gone: last dwell, report.
+        print('analysis: measuring the last dwell and writing the report', file=sys.stderr)
+        report_deadline = time.monotonic() + REPORT_TIMEOUT_S
+        while analysis.returncode is None and time.monotonic() < report_deadline:
+            recorder_lost = _check_processes(processes, recorder_lost)
+            time.sleep(0.1)
     except KeyboardInterrupt:
         stopped_by_user = True
         print('\nstopping the rig (Ctrl-C)', file=sys.stderr)
@@ -338,22 +333,56 @@ def run(args) -> int:
         print(f'\nerror: {err}', file=sys.stderr)
     finally:
         for proc in reversed(processes):
-            code = proc.stop()
+            code = proc.stop(grace_s=REPORT_TIMEOUT_S if proc.name == ANALYSIS.name else 5.0)
             if code != 0:
                 failed.append((proc.name, code, proc.log_path))
-        time.sleep(0.2)
-        collector.close()
+        clock.close()
     print('\nnode                           exit  log', file=sys.stderr)
     for proc in processes:
         print(f'{proc.name:30s} {proc.returncode:4d}  {proc.log_path}', file=sys.stderr)
     if failed or stopped_by_user:
         return 1 if failed else 130
-    report = write_report(out, {spec.name: params[spec.name] for spec in specs if spec is not RECORDER},
-                          collector.state, collector.road, config)
+    report = out / 'report.md'
+    if not report.exists():
+        print(f'error: the analysis node wrote no report; see {analysis.log_path}', file=sys.stderr)
+        return 1
+    print_summary(out / 'analysis.json')
     print(f'\nreport: {report}', file=sys.stderr)
     if record:
         print(f'bag: {params["recorder"]["output"]}', file=sys.stderr)
     return 0
+
+
+def _check_processes(processes, recorder_lost: bool) -> bool:
+    """Raise if a node other than the recorder failed; warn once if the recorder did."""
+    for proc in processes:
+        if proc.returncode in (None, 0):
+            continue
+        if proc.name != RECORDER.name:
+            raise LaunchError(f'{proc.name} exited with code {proc.returncode}; see {proc.log_path}')
+        if not recorder_lost:
+            print(f'\nwarning: the recorder exited with code {proc.returncode} (see {proc.log_path}); '
+                  'the rig goes on without recording', file=sys.stderr)
+        recorder_lost = True
+    return recorder_lost
+
+
+def print_summary(analysis_json: Path, stream=sys.stderr) -> None:
+    """The per-dwell table of the analysis node's results, on the terminal."""
+    import json
+    document = json.loads(analysis_json.read_text(encoding='utf-8'))
+    print(f'\n{document["label"]}', file=stream)
+    print(f'{"f (Hz)":>9} {"peak":>9} {"1st harm":>9} {"replica":>9} {"DDE max":>9} {"averaging":>9} {"vs avg":>8} '
+          f'{"passive":>9} {"steady":>6}', file=stream)
+    for r in document['dwells']:
+        print(f'{r["freq_hz"]:9.4f} {r["peak_ratio"]:9.5f} {r["harmonic_ratio"]:9.5f} {r["replica_peak_ratio"]:9.5f} '
+              f'{r["offline_max_ratio"]:9.5f} '
+              f'{r["averaging_ratio"]:9.5f} {100 * r["harmonic_vs_averaging"]:+7.2f}% '
+              f'{r["passive_exact_ratio"]:9.5f} {"yes" if r["steady"] else "no":>6}', file=stream)
+    ride = document['ride']
+    print(f'ride: Wk-weighted rms body acceleration {ride["weighted_body_accel_rms_mps2"]:.4g} m/s2, rms stroke '
+          f'{1e3 * ride["stroke_rms_m"]:.4g} mm, rms dynamic tyre load {100 * ride["dynamic_tyre_load_rms_ratio"]:.3g} % '
+          f'of static; realized delay {document["delay"]["realized_s"]} s', file=stream)
 
 
 def _wait_for_file(path: Path, processes) -> None:

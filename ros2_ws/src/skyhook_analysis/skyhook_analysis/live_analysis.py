@@ -178,16 +178,22 @@ class SampleLog:
 class RideMetrics:
     """Running ride metrics from /plant/signals samples (Wk filter state kept across batches).
 
+    Sums of squares are taken over fixed blocks of samples, so the result is the same to
+    the last bit however the samples were batched on arrival (live or replayed).
+
     Args:
         sample_period_s: the signals' sample period, s (the Wk filter is designed for it).
         static_load_n: (m1 + m2) g, N.
     """
+
+    BLOCK = 4096
 
     def __init__(self, sample_period_s: float, static_load_n: float):
         self._filter = WkFilter(1.0 / sample_period_s)
         self._static_load_n = static_load_n
         self._n = 0
         self._sums = np.zeros(4)
+        self._pending = np.empty((0, 4))
         self._first_s = math.nan
         self._last_s = math.nan
 
@@ -202,15 +208,22 @@ class RideMetrics:
             self._first_s = float(t_s[0])
         self._last_s = float(t_s[-1])
         self._n += len(t_s)
-        self._sums += [np.dot(weighted, weighted), np.dot(body_accel, body_accel),
-                       np.dot(stroke, stroke), np.dot(tyre_force, tyre_force)]
+        self._pending = np.concatenate([self._pending, np.column_stack([weighted, body_accel, stroke, tyre_force])])
+        full = len(self._pending) // self.BLOCK * self.BLOCK
+        for lo in range(0, full, self.BLOCK):
+            self._sums += _sum_of_squares(self._pending[lo:lo + self.BLOCK])
+        self._pending = self._pending[full:]
 
     def summary(self, sample_period_s: float) -> RideSummary:
         if self._n == 0:
             return _EMPTY_RIDE
-        rms = np.sqrt(self._sums / self._n)
+        rms = np.sqrt((self._sums + _sum_of_squares(self._pending)) / self._n)
         return RideSummary(self._last_s - self._first_s + sample_period_s, float(rms[0]), float(rms[1]),
                            float(rms[2]), float(rms[3] / self._static_load_n))
+
+
+def _sum_of_squares(block: np.ndarray) -> np.ndarray:
+    return np.einsum('ij,ij->j', block, block)
 
 
 def ride_summary(rows: np.ndarray, static_load_n: float, sample_period_s: float) -> RideSummary:

@@ -24,6 +24,9 @@ RIG_TOPIC_TYPES = {
     rig.PLANT_SIGNALS: 'sensor_msgs/msg/JointState',
     rig.DAMPER_COMMAND: 'sensor_msgs/msg/JointState',
     rig.DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
+    rig.ANALYSIS_TRANSMISSIBILITY: 'sensor_msgs/msg/JointState',
+    rig.ANALYSIS_RIDE: 'sensor_msgs/msg/JointState',
+    rig.RIG_CONFIGURATION: 'std_msgs/msg/String',
 }
 # Graph topics never recorded by discovery (ROS infrastructure).
 IGNORED_TOPICS = ('/rosout', '/parameter_events')

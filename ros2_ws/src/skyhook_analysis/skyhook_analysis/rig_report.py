@@ -1,199 +1,279 @@
-"""The launched run's report: per-frequency transmissibility table, plots and configuration.
+"""The analysis node's report: per-dwell table, plots, ride metrics and the run's configuration.
 
-The live rig is compared with three references computed here: the offline replica of the
-same discretized closed loop (discrete_rig, which a lockstep run must match float for
-float), the first-order averaging prediction for the delay model that ran, and the exact
-response of the passive car with the reference damper.
+Every measured dwell is set against four references: the offline replica of the same
+discretized loop (discrete_rig on the road node's profile, measured over the same
+window: a lockstep run must match it exactly), the first-order averaging prediction for
+the delay model that ran (with its stability), the offline numerics of the
+continuous-time delayed system (dde.simulate_dde_batch, the role dde23 plays in the
+paper) at the same frequencies, and the exact response of the passive car with the
+plant's passive_zeta. Written as report.md with transmissibility.png, transmissibility.csv
+and analysis.json.
 """
 
 from __future__ import annotations
 
 import csv
+import json
 import math
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from skyhook_plant.quarter_car import QuarterCarParams, passive_transmissibility
-from skyhook_plant.road import profile_from_parameters
+from skyhook_plant.quarter_car import passive_transmissibility
 
-from .averaging import predict_transmissibility
-from .discrete_rig import setup_from_parameters
-from .transmissibility import DwellMeasurement, measure_dwell
-
-MEASURE_WINDOW_S = 3.0
+from .rig_configuration import Predictions, RigConfiguration, configuration_problem
 
 
-@dataclass(frozen=True)
-class SweepRow:
-    """One frequency of the report: the live measurement and its references."""
-
-    live: DwellMeasurement
-    offline: DwellMeasurement | None
-    passive_exact: float
-    averaging: float
-    averaging_stable: bool
+def relative_difference(value: float, reference: float) -> float:
+    """value / reference - 1 (NaN when the reference is 0 or not finite)."""
+    if not math.isfinite(reference) or reference == 0.0:
+        return math.nan
+    return value / reference - 1.0
 
 
-def _vehicle(plant_params: dict) -> QuarterCarParams:
-    return QuarterCarParams(**{k: plant_params[k] for k in QuarterCarParams.field_names() if k in plant_params})
+def offline_numerics(config: RigConfiguration, freqs_hz, road_amplitude_m: float):
+    """DDE transmissibilities (max measure, first harmonic) at freqs_hz, or None if not applicable."""
+    if not freqs_hz or configuration_problem(config) or config.law not in ('skyhook_on_off', 'passive'):
+        return None
+    from .dde import DdeOptions, simulate_dde_batch
+    from .models import DamperLaw
+    law = DamperLaw(model=config.delay_model, tau_s=config.effective_tau_s,
+                    passive_zeta=config.passive_zeta if config.passive else None)
+    result = simulate_dde_batch(config.vehicle, law, list(freqs_hz), road_amplitude_m,
+                                DdeOptions(protocol='steady', initial='passive'))
+    return result
 
 
-def dwell_windows(road_params: dict):
-    """(freq_hz, start_s, end_s) of each dwell of a stepped-sine road."""
-    profile = profile_from_parameters(road_params)
-    return [(f, float(profile.starts_s[i]), float(profile.starts_s[i + 1])) for i, f in enumerate(profile.freqs_hz)]
+def offline_replica(config: RigConfiguration, results):
+    """Replica measurements [(peak, first harmonic)] of each dwell, or None without the road's parameters.
+
+    Runs discrete_rig with the plant's and controller's parameters on the road node's
+    profile up to the last measured window and measures each dwell's window there.
+    """
+    road = config.parameters.get('road')
+    if not results or not road or configuration_problem(config):
+        return None
+    from skyhook_plant.road import profile_from_parameters
+
+    from .discrete_rig import setup_from_parameters
+    from .transmissibility import measure_dwell
+    setup = setup_from_parameters({**config.plant, **(config.controller or {})})
+    profile = profile_from_parameters(road)
+    end_s = max(d.measurement.window_end_s for d, _ in results) + setup.plant.period_s
+    sim = setup.simulate(profile, end_s, initial_state=tuple(config.plant.get('initial_state', (0.0,) * 4)),
+                         road_sample_period_s=float(road.get('sample_period_s', setup.plant.period_s)))
+    road_x, _ = profile.sample(sim.t_s)
+    out = []
+    for dwell, _ in results:
+        m = dwell.measurement
+        r = measure_dwell(sim.t_s, road_x, sim.states[:, 2], m.freq_hz, m.window_start_s, m.window_end_s,
+                          m.window_end_s - m.window_start_s)
+        out.append((r.peak_ratio, r.harmonic_ratio))
+    return out
 
 
-def measure_sweep(road_params: dict, t_s, road_m, body_m):
-    """Per-dwell measurements of a stepped-sine run (the dwells that completed)."""
-    return [measure_dwell(t_s, road_m, body_m, f, start, end, MEASURE_WINDOW_S)
-            for f, start, end in dwell_windows(road_params) if end <= t_s[-1] + 1e-9]
-
-
-def running_model(params: dict) -> tuple[str, float]:
-    """(delay model, tau s) the rig ran: 'passive' without a controller."""
-    plant = params['plant']
-    if plant.get('damper_mode', 'force') == 'passive' or 'controller' not in params:
-        return 'passive', 0.0
-    from skyhook_controller.controller_core import delay_model_name
-    controller = params['controller']
-    return (delay_model_name(controller.get('delay_applies_to', 'relative_velocity'), plant.get('damper_mode', 'force')),
-            float(controller.get('tau_s', 0.01)))
-
-
-def delay_model_label(params: dict) -> str:
-    """Which delay model ran, for every plot and table."""
-    plant = params['plant']
-    if plant.get('damper_mode', 'force') == 'passive' or 'controller' not in params:
-        return f'passive damper, zeta = {plant.get("passive_zeta", 0.15)}'
-    from skyhook_controller.controller_core import delay_model_name
-    controller = params['controller']
-    model = delay_model_name(controller.get('delay_applies_to', 'relative_velocity'), plant.get('damper_mode', 'force'))
-    return f'{model} delay model, tau = {controller.get("tau_s", 0.01)} s, law {controller.get("law", "skyhook_on_off")}'
-
-
-def write_report(out: Path, params: dict, state, road, config_path) -> Path:
-    """Write report.md, transmissibility.csv and transmissibility.png into `out`.
+def write_report(out: Path, config: RigConfiguration, results, ride, delay, settings, offline_reference=True,
+                 received=None, rejected: int = 0) -> Path:
+    """Write report.md, transmissibility.csv, transmissibility.png and analysis.json into `out`.
 
     Args:
-        out: output folder.
-        params: {node: {parameter: value}} as the nodes ran (road, plant, controller).
-        state: recorded (stamp ns, x1, x2, x1', x2') rows of /plant/state.
-        road: recorded (stamp ns, x_in) rows of /road/profile.
-        config_path: the parameter file the run started from.
+        out: output folder (created).
+        config: the rig's configuration as the analysis read it.
+        results: [(DwellResult, Prediction or None)] in the order measured.
+        ride: RideSummary over the whole run.
+        delay: DelayMeter (realized delay).
+        settings: the AnalysisSettings used.
+        offline_reference: also run the offline numerics at the measured frequencies.
+        received, rejected: message counts per topic, rejected messages.
     Returns:
         The report's path.
     """
-    plant = params['plant']
-    vehicle = _vehicle(plant)
-    label = delay_model_label(params)
-    state = np.asarray(state, dtype=float)
-    road = np.asarray(road, dtype=float)
-    t = state[:, 0] * 1e-9
-    road_at_t = np.interp(t, road[:, 0] * 1e-9, road[:, 1])
-    duration_s = float(t[-1])
-
-    setup = setup_from_parameters({**plant, **params.get('controller', {})})
-    offline = setup.simulate(profile_from_parameters(params['road']), duration_s)
-    live_states = state[:, [1, 3, 2, 4]]
-    same_length = offline.states.shape == live_states.shape
-    max_state_diff = float(np.max(np.abs(offline.states - live_states))) if same_length else math.nan
-    identical = same_length and np.array_equal(offline.states, live_states)
-
-    passive_zeta = float(plant.get('passive_zeta', 0.15))
-    reference_c = vehicle.damping_from_ratio(passive_zeta)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    label = config.label()
+    freqs = [d.freq_hz for d, _ in results]
+    b = float(np.median([d.road_amplitude_m for d, _ in results])) if results else 0.01
+    dde = offline_numerics(config, freqs, b) if offline_reference else None
+    replica = offline_replica(config, results) if offline_reference else None
     rows = []
-    if params['road'].get('profile') == 'stepped_sine':
-        offline_road = np.interp(offline.t_s, road[:, 0] * 1e-9, road[:, 1])
-        live = measure_sweep(params['road'], t, road_at_t, state[:, 2])
-        off = measure_sweep(params['road'], offline.t_s, offline_road, offline.states[:, 2])
-        model, tau_s = running_model(params)
-        prediction = predict_transmissibility(vehicle, model, tau_s, [a.freq_hz for a in live],
-                                              passive_zeta=passive_zeta if model == 'passive' else None)
-        rows = [SweepRow(a, b, float(passive_transmissibility(vehicle, a.freq_hz, reference_c)),
-                         float(prediction.transmissibility[i]), bool(prediction.stable[i]))
-                for i, (a, b) in enumerate(zip(live, off))]
+    for i, (dwell, prediction) in enumerate(results):
+        m = dwell.measurement
+        avg = prediction.averaging_ratio if prediction else math.nan
+        passive = prediction.passive_exact_ratio if prediction else math.nan
+        dde_max = float(dde.transmissibility_max[i]) if dde is not None else math.nan
+        dde_h1 = float(dde.transmissibility_h1[i]) if dde is not None else math.nan
+        replica_peak, replica_h1 = replica[i] if replica is not None else (math.nan, math.nan)
+        rows.append({
+            'freq_hz': m.freq_hz, 'road_amplitude_m': dwell.road_amplitude_m, 'peak_ratio': m.peak_ratio,
+            'harmonic_ratio': m.harmonic_ratio, 'harmonic_phase_rad': m.harmonic_phase_rad,
+            'steady': dwell.steady, 'steady_after_s': dwell.steady_after_s, 'cycle_variation': dwell.cycle_variation,
+            'window_s': m.window_end_s - m.window_start_s, 'cycles': dwell.cycles,
+            'replica_peak_ratio': replica_peak, 'replica_harmonic_ratio': replica_h1,
+            'peak_vs_replica': relative_difference(m.peak_ratio, replica_peak),
+            'harmonic_vs_replica': relative_difference(m.harmonic_ratio, replica_h1),
+            'offline_max_ratio': dde_max, 'offline_harmonic_ratio': dde_h1,
+            'peak_vs_offline': relative_difference(m.peak_ratio, dde_max),
+            'harmonic_vs_offline': relative_difference(m.harmonic_ratio, dde_h1),
+            'averaging_ratio': avg, 'averaging_stable': bool(prediction.averaging_stable) if prediction else None,
+            'averaging_max_real_per_s': prediction.averaging_max_real_per_s if prediction else math.nan,
+            'peak_vs_averaging': relative_difference(m.peak_ratio, avg),
+            'harmonic_vs_averaging': relative_difference(m.harmonic_ratio, avg),
+            'passive_exact_ratio': passive, 'harmonic_vs_passive': relative_difference(m.harmonic_ratio, passive),
+            'weighted_body_accel_rms_mps2': dwell.ride.weighted_body_accel_rms_mps2,
+            'stroke_rms_m': dwell.ride.stroke_rms_m,
+            'dynamic_tyre_load_rms_ratio': dwell.ride.dynamic_tyre_load_rms_ratio,
+        })
+    if rows:
+        with open(out / 'transmissibility.csv', 'w', newline='', encoding='utf-8') as handle:
+            writer = csv.DictWriter(handle, fieldnames=list(rows[0]) + ['delay_model'])
+            writer.writeheader()
+            for row in rows:
+                writer.writerow({k: (f'{v:.12g}' if isinstance(v, float) else v) for k, v in row.items()}
+                                | {'delay_model': label})
+    _plot(out / 'transmissibility.png', config, rows, label)
+    (out / 'analysis.json').write_text(json.dumps({
+        'configuration': json.loads(config.to_json()), 'label': label, 'dwells': rows,
+        'ride': dict(zip(ride.FIELDS, ride.as_tuple())),
+        'delay': {'configured_s': config.tau_s, 'effective_s': config.effective_tau_s,
+                  'realized_s': delay.realized_delay_s, 'spread_s': delay.spread_s,
+                  'matched_commands': len(delay.lags_ns)},
+        'received': received or {}, 'rejected': rejected}, indent=1, default=_json_value), encoding='utf-8')
 
-    with open(out / 'transmissibility.csv', 'w', newline='', encoding='utf-8') as handle:
-        writer = csv.writer(handle)
-        writer.writerow(['freq_hz', 'peak_ratio', 'harmonic_ratio', 'harmonic_phase_rad', 'settled', 'settle_change',
-                         'offline_harmonic_ratio', 'averaging', 'averaging_stable',
-                         f'passive_exact_zeta_{passive_zeta}', 'delay_model'])
-        for r in rows:
-            writer.writerow([r.live.freq_hz, f'{r.live.peak_ratio:.12g}', f'{r.live.harmonic_ratio:.12g}',
-                             f'{r.live.harmonic_phase_rad:.9f}', r.live.settled, f'{r.live.settle_change:.3g}',
-                             f'{r.offline.harmonic_ratio:.12g}', f'{r.averaging:.12g}', r.averaging_stable,
-                             f'{r.passive_exact:.12g}', label])
-    _plot(out / 'transmissibility.png', vehicle, reference_c, passive_zeta, rows, state, label, plant)
-
-    lines = [
-        '# skyhook rig run', '',
-        f'**{label}**; plant mode `{plant.get("mode", "lockstep")}`, damper_mode `{plant.get("damper_mode")}`, '
-        f'h = {plant.get("period_s", 0.001)} s, {plant.get("substeps", 2)} RK4 sub-steps. '
-        f'Parameters: `{config_path}` (as run: `params.yaml`).', '',
-        f'Vehicle: m1 = {vehicle.m1} kg, m2 = {vehicle.m2} kg, k1 = {vehicle.k1} N/m, k2 = {vehicle.k2} N/m, '
-        f'zeta1 = {vehicle.zeta1}, zeta_min = {vehicle.zeta_min}, zeta_max = {vehicle.zeta_max} '
-        f'(c_min = {vehicle.c_min:.3f}, c_max = {vehicle.c_max:.3f} N s/m).', '',
-        f'{len(state)} plant states recorded ({duration_s:.3f} s of sim time). Offline replica of the same '
-        f'discretized loop ({offline.delay_model}, tau = {offline.tau_effective_s:g} s effective): '
-        + ('**identical to the live run, state for state**.' if identical else
-           f'max |state difference| = {max_state_diff:.3g}.'),
-        '', '![transmissibility](transmissibility.png)', '',
-        f'Transmissibility |x2| / b over the last {MEASURE_WINDOW_S:g} s (whole cycles) of each dwell: the paper\'s '
-        'peak measure and the first harmonic; the offline column is the replica\'s first harmonic; the averaging '
-        'column is the first-order averaging prediction for the delay model that ran.', '',
-        f'| f (Hz) | peak | first harmonic | offline replica | live - offline | averaging | live vs averaging '
-        f'| passive exact (zeta {passive_zeta}) | vs passive | settled |',
-        '|---:|---:|---:|---:|---:|---:|---:|---:|---:|:---:|',
-    ]
+    lines = ['# skyhook rig: live analysis', '', f'**{label}**', '']
+    lines += _configuration_lines(config, delay)
+    lines += ['', '![transmissibility](transmissibility.png)', '',
+              f'Transmissibility |x2| / b of each dwell the analysis found in the road signal, measured over its '
+              f'last {settings.window_s:g} s of whole cycles once steady (body amplitude changing by less than '
+              f'{settings.settle_tolerance:g} from cycle to cycle, {settings.settle_cycles} cycles in a row): '
+              'the paper\'s peak measure ((max - min) / 2 of x2 over that of the road) and the first harmonic. '
+              'Replica: the same discretized loop simulated offline (discrete_rig), measured over the same window; '
+              'DDE: the continuous-time delayed system integrated offline to its periodic steady state at the same '
+              'frequency (its max measure); averaging: the first-order averaging prediction for the model that ran, '
+              'with the stability of its slow flow.', '',
+              '| f (Hz) | peak | first harmonic | steady (cycle-to-cycle) | replica peak | vs replica | DDE max '
+              '| peak vs DDE | averaging | h1 vs averaging | averaging stability (max Re, 1/s) | passive exact '
+              '| h1 vs passive | Wk rms (m/s2) |',
+              '|---:|---:|---:|:---:|---:|---:|---:|---:|---:|---:|:---|---:|---:|---:|']
     for r in rows:
-        diff = r.live.harmonic_ratio - r.offline.harmonic_ratio
-        stable = '' if r.averaging_stable else ' (unstable)'
-        lines.append(f'| {r.live.freq_hz:g} | {r.live.peak_ratio:.5f} | {r.live.harmonic_ratio:.5f} | '
-                     f'{r.offline.harmonic_ratio:.5f} | {diff:.1e} | {r.averaging:.5f}{stable} | '
-                     f'{100 * (r.live.harmonic_ratio / r.averaging - 1):+.2f} % | {r.passive_exact:.5f} | '
-                     f'{100 * (r.live.harmonic_ratio / r.passive_exact - 1):+.1f} % | '
-                     f'{"yes" if r.live.settled else "no"} |')
-    if any(not r.live.settled for r in rows):
-        lines += ['', 'Not settled: the body amplitude changed by more than 0.1 % between the halves of the window '
-                      '(a longer dwell is needed there).']
+        stability = ('n/a' if r['averaging_stable'] is None else
+                     f'{"stable" if r["averaging_stable"] else "UNSTABLE"} ({r["averaging_max_real_per_s"]:.3g})')
+        lines.append(
+            f'| {r["freq_hz"]:.4f} | {r["peak_ratio"]:.5f} | {r["harmonic_ratio"]:.5f} | '
+            f'{"yes" if r["steady"] else "no"} ({_pct(r["cycle_variation"], 2)}) | {r["replica_peak_ratio"]:.5f} | '
+            f'{_diff(r["peak_vs_replica"])} | {r["offline_max_ratio"]:.5f} | {_pct(r["peak_vs_offline"])} | '
+            f'{r["averaging_ratio"]:.5f} | {_pct(r["harmonic_vs_averaging"])} | {stability} | '
+            f'{r["passive_exact_ratio"]:.5f} | {_pct(r["harmonic_vs_passive"], 1)} | '
+            f'{r["weighted_body_accel_rms_mps2"]:.4g} |')
+    if not rows:
+        lines.append('\nNo stationary harmonic dwell was found in the road signal.')
+    if any(not r['steady'] for r in rows):
+        lines += ['', 'Not steady: the body\'s first-harmonic amplitude still changed by more than '
+                      f'{settings.settle_tolerance:g} from one cycle to the next (largest change in the window in '
+                      'brackets); the dwell was measured over its last cycles anyway. Either a longer dwell is '
+                      'needed, or the response is not periodic at the excitation period: the sampled on-off law '
+                      'can sustain a slow oscillation near the body mode.']
+    lines += ['', '## Ride metrics over the whole run', '',
+              '| duration (s) | Wk-weighted rms body acceleration (m/s2) | rms body acceleration (m/s2) '
+              '| rms suspension stroke (m) | rms dynamic tyre load / static load |',
+              '|---:|---:|---:|---:|---:|',
+              f'| {ride.duration_s:.3f} | {ride.weighted_body_accel_rms_mps2:.5g} | {ride.body_accel_rms_mps2:.5g} | '
+              f'{ride.stroke_rms_m:.5g} | {ride.dynamic_tyre_load_rms_ratio:.5g} |', '',
+              'Wk: ISO 2631-1 vertical weighting; stroke from the static equilibrium; static load (m1 + m2) g.', '',
+              '## Messages', '', '| topic | received |', '|---|---:|']
+    lines += [f'| `{topic}` | {count} |' for topic, count in (received or {}).items()]
+    lines += ['', f'Rejected input messages: {rejected}.']
     report = out / 'report.md'
     report.write_text('\n'.join(lines) + '\n', encoding='utf-8')
     return report
 
 
-def _plot(path: Path, vehicle, reference_c, passive_zeta, rows, state, label, plant) -> None:
+def _json_value(value):
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    return str(value)
+
+
+def _diff(value: float) -> str:
+    """A relative difference that is expected to be 0 (replica): exact zero shown as 0."""
+    return 'n/a' if not math.isfinite(value) else ('0' if value == 0.0 else f'{value:+.1e}')
+
+
+def _pct(value: float, digits: int = 2) -> str:
+    return 'n/a' if not math.isfinite(value) else f'{100 * value:+.{digits}f} %'
+
+
+def _configuration_lines(config: RigConfiguration, delay) -> list[str]:
+    if not config.known:
+        return ['The rig\'s parameters were not available (no plant node answered, no configuration in the bag): '
+                'measurements only.']
+    v = config.vehicle
+    lines = [f'Parameters read from the {"running nodes" if config.source == "nodes" else "recorded configuration"}.',
+             '',
+             f'Vehicle: m1 = {v.m1:g} kg, m2 = {v.m2:g} kg, k1 = {v.k1:g} N/m, k2 = {v.k2:g} N/m, '
+             f'zeta1 = {v.zeta1:g}, zeta_min = {v.zeta_min:g}, zeta_max = {v.zeta_max:g} '
+             f'(c_min = {v.c_min:.3f}, c_max = {v.c_max:.3f} N s/m).', '',
+             f'Plant: mode `{config.plant.get("mode", "lockstep")}`, damper_mode `{config.damper_mode}`, '
+             f'h = {config.period_s:g} s, {config.plant.get("substeps", 2)} RK4 sub-steps, '
+             f'passive reference zeta = {config.passive_zeta:g}.']
+    if not config.passive:
+        c = config.controller
+        lines += ['', f'Controller: law `{config.law}`, delay_applies_to `{c.get("delay_applies_to")}`, '
+                      f'initial_command `{c.get("initial_command", "c_min")}`.', '',
+                  f'Delay: configured tau = {config.tau_s:g} s, effective (whole control periods) '
+                  f'{config.effective_tau_s:g} s, realized (measured from the commands against the states) '
+                  + (f'{delay.realized_delay_s:.6f} s (spread {delay.spread_s:.2g} s over '
+                     f'{len(delay.lags_ns)} sampled commands).' if delay.lags_ns else 'n/a (no commands matched).')]
+    road = config.parameters.get('road')
+    if road:
+        shown = {k: road[k] for k in sorted(road) if k.startswith(('profile', 'stepped_sine', 'harmonic', 'sample'))}
+        lines += ['', 'Road: ' + ', '.join(f'{k} = {shown[k]}' for k in shown) + '.']
+    return lines
+
+
+def _plot(path: Path, config: RigConfiguration, rows, label: str) -> None:
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
-    fig, (ax_t, ax_x) = plt.subplots(2, 1, figsize=(9, 8.5))
-    f_line = np.geomspace(0.3, 25.0, 600)
-    ax_t.loglog(f_line, passive_transmissibility(vehicle, f_line, reference_c), 'k-', lw=1,
-                label=f'passive, exact (zeta = {passive_zeta})')
+    fig, (ax_t, ax_d) = plt.subplots(2, 1, figsize=(9, 9), gridspec_kw={'height_ratios': [3, 1.4]}, sharex=True)
+    freqs = np.array([r['freq_hz'] for r in rows]) if rows else np.array([0.5, 20.0])
+    f_line = np.geomspace(max(0.2, freqs.min() / 1.5), freqs.max() * 1.3, 160)
+    if config.known and not configuration_problem(config):
+        vehicle = config.vehicle
+        ax_t.loglog(f_line, passive_transmissibility(vehicle, f_line, vehicle.damping_from_ratio(config.passive_zeta)),
+                    'k-', lw=1, label=f'passive, exact (zeta = {config.passive_zeta:g})')
+        predictions = Predictions(config)
+        if predictions.averaged:
+            ax_t.loglog(f_line, predictions.curve(f_line), '--', color='tab:green', lw=1.2,
+                        label='averaging method (first order)')
     if rows:
-        freqs = [r.live.freq_hz for r in rows]
-        ax_t.loglog(freqs, [r.offline.harmonic_ratio for r in rows], '-', color='tab:blue', lw=1, alpha=0.6,
-                    label='offline replica (first harmonic)')
-        ax_t.loglog(freqs, [r.averaging for r in rows], '--', color='tab:green', lw=1.2,
-                    label='averaging method (first-order)')
-        ax_t.loglog(freqs, [r.live.peak_ratio for r in rows], 'o', mfc='none', color='tab:red',
+        ax_t.loglog(freqs, [r['offline_max_ratio'] for r in rows], 's', mfc='none', color='tab:gray', ms=7,
+                    label='offline numerics, continuous-time delayed system (DDE), max')
+        if any(math.isfinite(r['replica_peak_ratio']) for r in rows):
+            ax_t.loglog(freqs, [r['replica_peak_ratio'] for r in rows], '-', color='tab:red', lw=0.8, alpha=0.5,
+                        label='offline replica of the discretized loop, peak')
+        ax_t.loglog(freqs, [r['peak_ratio'] for r in rows], 'o', mfc='none', color='tab:red',
                     label='live rig: peak (paper measure)')
-        ax_t.loglog(freqs, [r.live.harmonic_ratio for r in rows], 'x', color='tab:blue', label='live rig: first harmonic')
-    ax_t.set_xlabel('excitation frequency, Hz')
+        ax_t.loglog(freqs, [r['harmonic_ratio'] for r in rows], 'x', color='tab:blue', label='live rig: first harmonic')
+        unstable = [r for r in rows if r['averaging_stable'] is False]
+        if unstable:
+            ax_t.loglog([r['freq_hz'] for r in unstable], [r['averaging_ratio'] for r in unstable], 'v', color='m',
+                        label='averaging: unstable steady state')
+        ax_d.semilogx(freqs, [100 * r['harmonic_vs_averaging'] for r in rows], 'x-', color='tab:green',
+                      label='first harmonic vs averaging')
+        ax_d.semilogx(freqs, [100 * r['peak_vs_offline'] for r in rows], 'o-', mfc='none', color='tab:gray',
+                      label='peak vs DDE (continuous time)')
+        ax_d.semilogx(freqs, [100 * r['peak_vs_replica'] for r in rows], '.-', color='tab:red',
+                      label='peak vs replica (same discretized loop)')
     ax_t.set_ylabel('body transmissibility |x2| / b')
-    ax_t.set_title(f'skyhook rig: {label}\nh = {plant.get("period_s", 0.001)} s, {plant.get("mode", "lockstep")}',
-                   fontsize=10)
+    ax_t.set_title(f'skyhook rig, live analysis: {label}\nh = {config.period_s:g} s', fontsize=10)
     ax_t.grid(True, which='both', alpha=0.3)
     ax_t.legend(fontsize=8)
-    ax_x.plot(state[:, 0] * 1e-9, state[:, 2] * 1e3, lw=0.4, label='body x2')
-    ax_x.plot(state[:, 0] * 1e-9, state[:, 1] * 1e3, lw=0.4, alpha=0.6, label='wheel x1')
-    ax_x.set_xlabel('sim time, s')
-    ax_x.set_ylabel('displacement, mm')
-    ax_x.legend(loc='upper right', fontsize=8)
-    ax_x.grid(True, alpha=0.3)
+    ax_d.axhline(0.0, color='k', lw=0.6)
+    ax_d.set_xlabel('excitation frequency (found from the road), Hz')
+    ax_d.set_ylabel('live - reference, %')
+    ax_d.grid(True, which='both', alpha=0.3)
+    ax_d.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -1,0 +1,423 @@
+"""Analysis node: live transmissibility of the running (or replayed) rig against the averaging method.
+
+A thin shell around live_analysis.LiveAnalyzer: it takes /road/profile, /plant/state,
+/plant/signals and /damper/command as bytes (no message objects), hands the samples to
+the analyzer, and publishes each measured dwell on /analysis/transmissibility with the
+averaging prediction for the model the plant and controller actually run (read from
+their ROS parameters, or from /analysis/rig_configuration when a bag is replayed),
+ride metrics on /analysis/ride and its status on /diagnostics. When the plant has gone
+(or on SIGINT/SIGTERM) it measures what is left and writes the report.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from skyhook_plant import topics
+from skyhook_plant.messages import RejectCounter, joint_state_problem
+from skyhook_plant.node_support import (ERROR, OK, WARN, DiagnosticsPublisher, PeerWatch, declare,
+                                        declare_dataclass, flush_publishers, run_node)
+from skyhook_plant.quarter_car import ParameterError, require_non_negative, require_positive
+from skyhook_plant.ros_io import DirectReader, ServiceResponder, ignore, rig_qos, stamp_to_ns
+from skyhook_plant.wire import joint_state_template
+
+from .live_analysis import STANDARD_GRAVITY_MPS2, AnalysisSettings, DelayMeter, DwellResult, LiveAnalyzer
+from .rig_configuration import Predictions, RigConfiguration, configuration_problem
+from .rig_report import relative_difference, write_report
+
+CONFIGURATION_SOURCES = ('auto', 'nodes', 'topic')
+ROAD_PARAMETER_WAIT_S = 5.0   # the road's parameters are optional: wait this much longer for them, s
+BATCH_PERIOD_S = 0.02      # the loop drains its subscriptions this often (fewer wake-ups than one per message)
+SIGNAL_BODY, SIGNAL_STROKE, SIGNAL_TYRE = (topics.SIGNAL_NAMES.index(n) for n in
+                                           ('body_acceleration', 'suspension_stroke', 'tyre_dynamic_force'))
+
+SETTINGS_DESCRIPTIONS = {
+    'freq_tolerance': 'largest relative period change within a dwell (> 0)',
+    'amplitude_tolerance': 'largest relative road amplitude change within a dwell (> 0)',
+    'harmonic_tolerance': 'largest rms residual of a road cycle\'s sine fit, relative to its amplitude (> 0)',
+    'min_cycles': 'whole road cycles a stationary segment needs to be measured (>= 2)',
+    'settle_tolerance': 'cycle-to-cycle relative change of the body amplitude that counts as steady (> 0)',
+    'settle_cycles': 'consecutive cycles below settle_tolerance for steady state (>= 1)',
+    'window_s': 'measured window at the end of each dwell, s (> 0; whole cycles)',
+}
+
+
+class AnalysisNode(Node):
+    """Measures each dwell, compares it with the averaging prediction, publishes and reports."""
+
+    def __init__(self, stop):
+        super().__init__('analysis')
+        self._stop = stop
+        d = lambda name, default, text: declare(self, name, default, text)  # noqa: E731
+        self.settings = AnalysisSettings(**declare_dataclass(self, AnalysisSettings, SETTINGS_DESCRIPTIONS))
+        self._node_names = {
+            'plant': d('plant_node', 'plant', 'node whose parameters describe the plant'),
+            'controller': d('controller_node', 'controller', 'node whose parameters describe the controller'),
+            'road': d('road_node', 'road', 'node whose parameters describe the road (optional)'),
+        }
+        self._source = d('configuration_source', 'auto',
+                         'auto | nodes | topic: where the rig\'s parameters come from (auto: the nodes, '
+                         f'else {topics.RIG_CONFIGURATION} from a replayed bag)')
+        if self._source not in CONFIGURATION_SOURCES:
+            raise ParameterError('configuration_source', self._source, f'must be one of {", ".join(CONFIGURATION_SOURCES)}')
+        self._parameter_timeout_s = require_positive('parameter_timeout_s', d(
+            'parameter_timeout_s', 30.0, 'wait this long (wall) for the nodes\' parameters, s (> 0)'))
+        self._report_dir = d('report_dir', '', 'write report.md, CSV and PNG here when the run ends ("" = no report)')
+        self._offline_reference = d('offline_reference', True,
+                                    'report: also run the offline numerics (DDE) at the measured frequencies')
+        if not isinstance(self._offline_reference, bool):
+            raise ParameterError('offline_reference', self._offline_reference, 'must be true or false')
+        self._ride_period_s = require_positive('ride_period_s', d(
+            'ride_period_s', 1.0, f'sim time between {topics.ANALYSIS_RIDE} messages, s (> 0)'))
+        self._watch = PeerWatch(
+            require_non_negative('plant_gone_timeout_s', d(
+                'plant_gone_timeout_s', 2.0,
+                'finish (report, exit 0) once /plant/state has had no publisher this long after data, s (0 = never)')),
+            require_non_negative('plant_silent_timeout_s', d(
+                'plant_silent_timeout_s', 10.0,
+                'finish after data when no state came for this long, s (0 = never)')))
+
+        self._state_sub = self.create_subscription(JointState, topics.PLANT_STATE, ignore, rig_qos(), raw=True)
+        self._road_sub = self.create_subscription(JointState, topics.ROAD_PROFILE, ignore, rig_qos(), raw=True)
+        self._signals_sub = self.create_subscription(JointState, topics.PLANT_SIGNALS, ignore, rig_qos(), raw=True)
+        self._command_sub = self.create_subscription(JointState, topics.DAMPER_COMMAND, ignore, rig_qos(), raw=True)
+        # Published latched (late joiners get it); read volatile, so a replay's publisher matches too.
+        self._config_pub = self.create_publisher(String, topics.RIG_CONFIGURATION, QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self._config_sub = self.create_subscription(String, topics.RIG_CONFIGURATION, ignore, rig_qos(10))
+        self._dwell_pub = self.create_publisher(JointState, topics.ANALYSIS_TRANSMISSIBILITY, rig_qos(1000))
+        self._ride_pub = self.create_publisher(JointState, topics.ANALYSIS_RIDE, rig_qos(1000))
+        self._diagnostics = DiagnosticsPublisher(self, 'skyhook_analysis: analysis')
+        self._service_responder = ServiceResponder(self)
+        self._reader = DirectReader(self, [self._state_sub, self._road_sub, self._signals_sub, self._command_sub,
+                                           self._config_sub])
+        ser = serialize_message
+        self._wires = {
+            topics.PLANT_STATE: joint_state_template(JointState, topics.STATE_JOINTS, ('position', 'velocity'),
+                                                     (2, 2), ser),
+            topics.ROAD_PROFILE: joint_state_template(JointState, topics.ROAD_JOINTS, ('position', 'velocity'),
+                                                      (1, 1), ser),
+            topics.PLANT_SIGNALS: joint_state_template(JointState, topics.SIGNAL_NAMES, ('position',),
+                                                       (len(topics.SIGNAL_NAMES),), ser),
+            topics.DAMPER_COMMAND: joint_state_template(JointState, topics.COMMAND_JOINTS, ('effort', 'velocity'),
+                                                        (1, 1), ser),
+        }
+        self._fields = {topics.PLANT_STATE: (topics.STATE_JOINTS, ('position', 'velocity')),
+                        topics.ROAD_PROFILE: (topics.ROAD_JOINTS, ('position', 'velocity')),
+                        topics.PLANT_SIGNALS: (topics.SIGNAL_NAMES, ('position',)),
+                        topics.DAMPER_COMMAND: (topics.COMMAND_JOINTS, ('effort', 'velocity'))}
+        self._last_stamp = dict.fromkeys(self._wires, -1)
+        self._received = dict.fromkeys(self._wires, 0)
+        self._rejects = RejectCounter()
+        self._config: RigConfiguration | None = None
+        self._predictions: Predictions | None = None
+        self._config_note = ''
+        self._analyzer: LiveAnalyzer | None = None
+        self._pending = {name: [] for name in self._wires}   # samples held until the configuration is known
+        self._delay = DelayMeter()
+        self._fetcher = None
+        if self._source in ('auto', 'nodes'):
+            from .rig_parameters import ParameterFetcher
+            self._fetcher = ParameterFetcher(self, sorted(set(self._node_names.values())))
+        self._started_s = time.monotonic()
+        self._road_wait_until = None
+        self._next_ride_s = self._ride_period_s
+        self._results: list[tuple[DwellResult, object]] = []
+        # Averaging solves take up to a second or two: a worker thread does them, in order,
+        # so the loop keeps draining (a reader that stops acknowledging would make the
+        # road's and the plant's exit flush give up, and lose what it had not taken).
+        self._solver = ThreadPoolExecutor(max_workers=1, thread_name_prefix='averaging')
+        self._solving: deque = deque()
+        self.get_logger().info(f'analysis ready: configuration from {self._source}, '
+                               f'report {"to " + self._report_dir if self._report_dir else "off"}')
+
+    # -- configuration ------------------------------------------------------------------
+
+    def _resolve_configuration(self) -> None:
+        """Take the rig's parameters from the nodes (or the topic) once they are there."""
+        if self._config is not None:
+            return
+        if self._fetcher is not None:
+            self._fetcher.poll()
+            plant = self._node_parameters('plant', topics.PLANT_STATE)
+            if plant is not None:
+                params = {'plant': plant}
+                controller = self._node_parameters('controller', topics.DAMPER_COMMAND)
+                road = self._node_parameters('road', topics.ROAD_PROFILE)
+                passive = plant.get('damper_mode') == 'passive'
+                timed_out = time.monotonic() - self._started_s > self._parameter_timeout_s
+                if self._road_wait_until is None:
+                    self._road_wait_until = time.monotonic() + ROAD_PARAMETER_WAIT_S
+                road_done = road is not None or time.monotonic() > self._road_wait_until or timed_out
+                if (controller is not None or passive or timed_out) and road_done:
+                    if controller is not None and not passive:
+                        params['controller'] = controller
+                    if road is not None:
+                        params['road'] = road
+                    self._use_configuration(RigConfiguration(params, 'nodes'))
+                    return
+        if time.monotonic() - self._started_s > self._parameter_timeout_s:
+            self._use_configuration(RigConfiguration({}, 'none'))
+
+    def _node_parameters(self, role: str, data_topic: str) -> dict | None:
+        """A node's parameters from its services, or else, once its data flows (its start-up,
+        and so its declarations, are over), from what it announced on /parameter_events."""
+        name = self._node_names[role]
+        values = self._fetcher.result(name)
+        if values is None and self._received[data_topic]:
+            values = self._fetcher.announced(name) or None
+        return values
+
+    def _take_configuration_topic(self) -> None:
+        while (msg := self._reader.take(self._config_sub)) is not None:
+            if self._config is not None or self._source == 'nodes':
+                continue
+            try:
+                self._use_configuration(RigConfiguration.from_json(msg.data, 'topic'))
+            except ValueError as err:
+                self._reject(topics.RIG_CONFIGURATION, 'not_a_configuration', -1, str(err))
+
+    def _use_configuration(self, config: RigConfiguration) -> None:
+        problem = configuration_problem(config)
+        self._config = config
+        if problem:
+            self._config_note = problem
+            self.get_logger().warn(f'no averaging predictions: {problem}')
+        else:
+            self._predictions = Predictions(config)
+            self._config_note = self._predictions.note
+            self.get_logger().info(f'analysing: {config.label()} (parameters from {config.source})')
+        if config.source == 'nodes':
+            self._config_pub.publish(String(data=config.to_json()))
+        if self._fetcher is not None:
+            self._fetcher.close()
+            self._fetcher = None
+        vehicle = config.vehicle if not problem else None
+        static_load_n = ((vehicle.m1 + vehicle.m2) if vehicle else 276.0) * STANDARD_GRAVITY_MPS2
+        self._analyzer = LiveAnalyzer(self.settings, static_load_n, config.period_s if config.known else 1e-3)
+        for topic, rows in self._pending.items():
+            self._feed(topic, rows)
+        self._pending = {name: [] for name in self._wires}
+
+    # -- input --------------------------------------------------------------------------
+
+    def _reject(self, topic: str, reason: str, stamp_ns: int, detail: str = '') -> None:
+        if self._rejects.reject(topic, reason, time.monotonic()):
+            self.get_logger().warn(f'rejected a {topic} message ({reason}{": " + detail if detail else ""}, '
+                                   f'stamp {stamp_ns} ns); {self._rejects.total} rejected so far')
+
+    def _parse(self, topic: str, raw: bytes):
+        """(stamp_ns, values...) of a valid, in-order message, else None (counted)."""
+        values = self._wires[topic].parse(raw)
+        if values is None:
+            try:
+                msg = deserialize_message(raw, JointState)
+            except Exception:   # noqa: BLE001 - any undecodable payload is one rejection
+                self._reject(topic, 'undecodable', -1)
+                return None
+            names, fields = self._fields[topic]
+            problem = joint_state_problem(msg, names, fields)
+            stamp_ns = stamp_to_ns(msg.header.stamp)
+            if problem:
+                self._reject(topic, problem, stamp_ns)
+                return None
+            values = (stamp_ns, *[v for f in fields for v in getattr(msg, f)])
+        elif not all(math.isfinite(v) for v in values[1:]):
+            self._reject(topic, 'not_finite', values[0])
+            return None
+        if values[0] <= self._last_stamp[topic]:
+            self._reject(topic, 'stamp_not_increasing', values[0])
+            return None
+        self._last_stamp[topic] = values[0]
+        self._received[topic] += 1
+        return values
+
+    def _drain(self) -> int:
+        got = 0
+        take = self._reader.take
+        for topic, sub in ((topics.ROAD_PROFILE, self._road_sub), (topics.PLANT_STATE, self._state_sub),
+                           (topics.PLANT_SIGNALS, self._signals_sub), (topics.DAMPER_COMMAND, self._command_sub)):
+            rows = []
+            while (raw := take(sub)) is not None:
+                values = self._parse(topic, raw)
+                if values is not None:
+                    rows.append(values)
+            if rows:
+                got += len(rows)
+                if topic == topics.PLANT_STATE:
+                    self._watch.seen()
+                if self._analyzer is None:
+                    self._pending[topic].extend(rows)
+                else:
+                    self._feed(topic, rows)
+        self._take_configuration_topic()
+        return got
+
+    def _feed(self, topic: str, rows) -> None:
+        if not rows:
+            return
+        a = np.array(rows, dtype=float)
+        if topic == topics.ROAD_PROFILE:
+            self._analyzer.add_road(np.column_stack([a[:, 0] * 1e-9, a[:, 1], a[:, 2]]))
+        elif topic == topics.PLANT_STATE:
+            self._analyzer.add_state(np.column_stack([a[:, 0] * 1e-9, a[:, 1:5]]))
+            self._delay.add_states([r[0] for r in rows], [r[4] - r[3] for r in rows])
+        elif topic == topics.PLANT_SIGNALS:
+            self._analyzer.add_signals(np.column_stack([a[:, 0] * 1e-9, a[:, 1 + SIGNAL_BODY],
+                                                        a[:, 1 + SIGNAL_STROKE], a[:, 1 + SIGNAL_TYRE]]))
+        else:
+            for r in rows:
+                self._delay.add_command(r[0], r[2])
+
+    # -- output -------------------------------------------------------------------------
+
+    def _solve(self, dwells) -> None:
+        """Queue the averaging prediction of each new dwell on the worker thread."""
+        for dwell in dwells:
+            self._solving.append((dwell, self._solver.submit(self._predictions.at, dwell.freq_hz)
+                                  if self._predictions is not None else None))
+
+    def _publish_solved(self, wait: bool = False) -> None:
+        """Publish the dwells whose prediction is ready (all of them with wait), in order."""
+        ready = []
+        while self._solving and (wait or self._solving[0][1] is None or self._solving[0][1].done()):
+            dwell, future = self._solving.popleft()
+            ready.append((dwell, future.result() if future is not None else None))
+        self._publish_dwells(ready)
+
+    def _publish_dwells(self, solved) -> None:
+        for dwell, prediction in solved:
+            self._results.append((dwell, prediction))
+            m = dwell.measurement
+            avg = prediction.averaging_ratio if prediction else math.nan
+            passive = prediction.passive_exact_ratio if prediction else math.nan
+            values = {
+                'freq_hz': m.freq_hz, 'road_amplitude_m': dwell.road_amplitude_m, 'peak_ratio': m.peak_ratio,
+                'harmonic_ratio': m.harmonic_ratio, 'harmonic_phase_rad': m.harmonic_phase_rad,
+                'steady': float(dwell.steady), 'steady_after_s': dwell.steady_after_s,
+                'cycle_variation': dwell.cycle_variation,
+                'window_s': m.window_end_s - m.window_start_s, 'cycles': float(dwell.cycles),
+                'averaging_ratio': avg,
+                'averaging_stable': float(prediction.averaging_stable) if prediction else math.nan,
+                'averaging_max_real_per_s': prediction.averaging_max_real_per_s if prediction else math.nan,
+                'peak_vs_averaging': relative_difference(m.peak_ratio, avg),
+                'harmonic_vs_averaging': relative_difference(m.harmonic_ratio, avg),
+                'passive_exact_ratio': passive, 'harmonic_vs_passive': relative_difference(m.harmonic_ratio, passive),
+                'weighted_body_accel_rms_mps2': dwell.ride.weighted_body_accel_rms_mps2,
+                'stroke_rms_m': dwell.ride.stroke_rms_m,
+                'dynamic_tyre_load_rms_ratio': dwell.ride.dynamic_tyre_load_rms_ratio,
+            }
+            self._dwell_pub.publish(_values_message(dwell.end_s, topics.TRANSMISSIBILITY_FIELDS, values))
+            self.get_logger().info(
+                f'{m.freq_hz:.4f} Hz: |x2|/b peak {m.peak_ratio:.5f}, first harmonic {m.harmonic_ratio:.5f}, '
+                f'averaging {avg:.5f} ({100 * relative_difference(m.harmonic_ratio, avg):+.2f} %), '
+                f'{"steady" if dwell.steady else "NOT steady"}')
+
+    def _publish_ride(self, force: bool = False) -> None:
+        if self._analyzer is None:
+            return
+        sim_s = max(self._last_stamp[topics.PLANT_SIGNALS], 0) * 1e-9
+        if not force and sim_s < self._next_ride_s:
+            return
+        self._next_ride_s = sim_s + self._ride_period_s
+        ride = self._analyzer.ride_summary()
+        self._ride_pub.publish(_values_message(sim_s, topics.RIDE_FIELDS, dict(zip(ride.FIELDS, ride.as_tuple()))))
+
+    def _status(self):
+        a = self._analyzer
+        values = [('configuration', self._config.label() if self._config else 'waiting for the nodes\' parameters'),
+                  ('configuration_source', self._config.source if self._config else self._source),
+                  ('dwells_measured', len(self._results)),
+                  ('current_freq_hz', f'{a.current_freq_hz:.6f}' if a else 'nan'),
+                  ('current_cycles', a.current_cycles if a else 0),
+                  ('current_steady', a.current_steady if a else False),
+                  ('realized_delay_s', f'{self._delay.realized_delay_s:.6f}'),
+                  ('buffered_samples', a.buffered_samples if a else sum(map(len, self._pending.values())))]
+        values += [(f'received {t}', n) for t, n in self._received.items()]
+        return values + self._rejects.as_key_values()
+
+    def _publish_diagnostics(self) -> None:
+        level, message = OK, 'analysing'
+        if self._config is None:
+            level, message = WARN, 'waiting for the rig\'s parameters'
+        elif self._config_note:
+            level, message = WARN, self._config_note
+        if self._rejects.total:
+            level, message = WARN, f'{self._rejects.total} input messages rejected'
+        if self._state_sub.get_publisher_count() > 1:
+            level, message = ERROR, f'{self._state_sub.get_publisher_count()} publishers on {topics.PLANT_STATE}'
+        self._diagnostics.publish(level, message, self._status())
+
+    # -- the loop -----------------------------------------------------------------------
+
+    def run(self) -> int:
+        """Analyse until the plant has gone or a stop signal; then finish and report."""
+        end_reason = ''
+        while not self._stop:
+            self._service_responder.poll()
+            got = self._drain()
+            self._resolve_configuration()
+            if self._analyzer is not None:
+                self._solve(self._analyzer.poll())
+                self._publish_solved()
+                self._publish_ride()
+            if self._diagnostics.due():
+                self._publish_diagnostics()
+            if not got and self._watch.gone(self._state_sub.get_publisher_count()):
+                end_reason = f'no plant on {topics.PLANT_STATE} for {self._watch.silent_for_s():.1f} s'
+                break
+            if got:
+                time.sleep(BATCH_PERIOD_S)
+            else:
+                self._reader.wait(0.05)
+        self._drain()
+        if self._config is None:
+            self._use_configuration(RigConfiguration({}, 'none'))
+        self._solve(self._analyzer.finish())
+        self._publish_solved(wait=True)
+        self._publish_ride(force=True)
+        self._publish_diagnostics()
+        flush_publishers([self._dwell_pub, self._ride_pub, self._config_pub])
+        self.get_logger().info(f'analysis done ({end_reason or "stopped by " + self._stop.signal_name}): '
+                               f'{len(self._results)} dwells measured')
+        if self._report_dir:
+            report = write_report(Path(self._report_dir), self._config, self._results,
+                                  self._analyzer.ride_summary(), self._delay, self.settings,
+                                  offline_reference=self._offline_reference,
+                                  received=dict(self._received), rejected=self._rejects.total)
+            self.get_logger().info(f'report: {report}')
+        return 0
+
+    def destroy_node(self):
+        self._solver.shutdown(wait=False, cancel_futures=True)
+        if self._fetcher is not None:
+            self._fetcher.close()
+        return super().destroy_node()
+
+
+def _values_message(t_s: float, names, values: dict) -> JointState:
+    """A JointState carrying named values: name = the field names, position = the values."""
+    msg = JointState(name=list(names), position=[float(values[n]) for n in names])
+    t_ns = round(t_s * 1e9)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
+    return msg
+
+
+def main(args=None) -> int:
+    return run_node(AnalysisNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
