@@ -37,3 +37,9 @@ controller:
     tau_s: 0.01
     delay_applies_to: relative_velocity
     initial_command: c_min
+analysis:
+  ros__parameters:
+    use_sim_time: true
+    window_s: 3.0                 # measured window at the end of each dwell (whole cycles)
+    settle_tolerance: 0.001       # cycle-to-cycle body amplitude change that counts as steady
+    settle_cycles: 3

@@ -5,15 +5,22 @@ Starts the same nodes from the same parameter file as the project's launcher
     ros2 launch skyhook_analysis rig.launch.py
     ros2 launch skyhook_analysis rig.launch.py delay_model:=coefficient tau_s:=0.02
     ros2 launch skyhook_analysis rig.launch.py delay_model:=passive profile:=harmonic freq_hz:=1.3
+    ros2 launch skyhook_analysis rig.launch.py freqs_hz:="[1.0, 1.3, 5.0]" record:=true bag:=/tmp/run1
+The analysis node writes its report into report_dir when the plant has finished; then
+the launch shuts down (the recorder, if any, finalizes its bag).
 """
 
 import os
 import tempfile
 from pathlib import Path
 
+import yaml
+
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
+from launch.event_handlers import OnProcessExit
+from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
@@ -28,7 +35,12 @@ ARGUMENTS = [
     ('law', 'skyhook_on_off', 'control law name'),
     ('profile', '', 'road profile override: harmonic | stepped_sine | chirp | iso8608 | bump ("" = from config)'),
     ('freq_hz', '1.3', 'harmonic road frequency, Hz (with profile:=harmonic)'),
+    ('freqs_hz', '', 'stepped-sine frequencies, Hz, e.g. "[1.0, 1.3, 5.0]" ("" = from config)'),
+    ('dwell_s', '0.0', 'stepped-sine dwell per frequency, s (0 = from config)'),
     ('duration_s', '0.0', 'plant: sim time to run, s (0 = until the road ends)'),
+    ('record', 'false', 'record every rig topic with the recorder: true | false'),
+    ('bag', 'skyhook_rig_bag', 'bag directory the recorder writes (must not exist)'),
+    ('report_dir', 'skyhook_rig_report', 'where the analysis node writes report.md, CSV, PNG ("" = no report)'),
 ]
 
 
@@ -44,6 +56,19 @@ def _nodes(context):
         'controller': {'use_sim_time': True, 'law': arg['law'], 'tau_s': float(arg['tau_s']),
                        'delay_applies_to': applies_to or 'command'},
     }
+    record = arg['record'].lower() in ('true', '1', 'yes')
+    overrides['analysis'] = {'use_sim_time': True, 'report_dir': os.path.abspath(arg['report_dir'])
+                             if arg['report_dir'] else ''}
+    # The plant and the road wait for their subscribers: analysis, controller, recorder.
+    overrides['plant']['min_state_subscribers'] = 1 + (applies_to is not None) + record
+    overrides['road']['min_subscribers'] = 2 + record
+    if record:
+        overrides['recorder'] = {'use_sim_time': True, 'output': os.path.abspath(arg['bag'])}
+    if arg['freqs_hz']:
+        overrides['road'].update({'profile': 'stepped_sine',
+                                  'stepped_sine.freqs_hz': [float(f) for f in yaml.safe_load(arg['freqs_hz'])]})
+    if float(arg['dwell_s']) > 0:
+        overrides['road']['stepped_sine.dwell_s'] = [float(arg['dwell_s'])]
     if arg['profile']:
         overrides['road']['profile'] = arg['profile']
         if arg['profile'] == 'harmonic':
@@ -56,7 +81,16 @@ def _nodes(context):
         params.setdefault(node, dict(params['**'])).update(values)
     merged = write_parameters(Path(tempfile.mkdtemp(prefix='skyhook_rig_')) / 'params.yaml',
                               {node: params[node] for node in overrides})
-    nodes = [
+    nodes = [Node(package='skyhook_analysis', executable='recorder', name='recorder', output='screen',
+                  parameters=[merged])] if record else []
+    analysis = Node(package='skyhook_analysis', executable='analysis_node', name='analysis', output='screen',
+                    parameters=[merged])
+    # The analysis finishes (report written) once the plant has gone: then stop the rest,
+    # so the recorder finalizes its bag.
+    nodes += [
+        analysis,
+        RegisterEventHandler(OnProcessExit(target_action=analysis, on_exit=[
+            EmitEvent(event=Shutdown(reason='the analysis has finished'))])),
         Node(package='skyhook_plant', executable='road_node', name='road', output='screen', parameters=[merged]),
         Node(package='skyhook_plant', executable='plant_node', name='plant', output='screen', parameters=[merged]),
     ]

@@ -289,7 +289,7 @@ class LiveAnalyzer:
         self._segment = _Segment()
         self._closed: list[_Segment] = []  # ended segments waiting for the state to catch up
         self.dwells: list[DwellResult] = []
-        self.rejected_dwells = 0           # segments too short to be a dwell
+        self.rejected_dwells = 0           # segments too short to be a dwell, or without states
 
     # -- input ------------------------------------------------------------------------
 
@@ -408,7 +408,7 @@ class LiveAnalyzer:
                     seg.steady_from_s = seg.cycles[seg.body_done - s.settle_cycles].start_s
             seg.body_done += 1
 
-    def _measure(self, seg: _Segment) -> DwellResult:
+    def _measure(self, seg: _Segment) -> DwellResult | None:
         s = self.settings
         freq_hz = 1.0 / seg.period_s
         steady = not math.isnan(seg.steady_from_s)
@@ -418,6 +418,8 @@ class LiveAnalyzer:
         window = cycles_in_window / freq_hz
         rows = self._state.between(seg.end_s - window, seg.end_s)
         road_rows = self._road.rows
+        if len(rows) < 8 or len(road_rows) < 8:
+            return None      # states missing over the window (lost or rejected): nothing to measure
         road_at_t = np.interp(rows[:, 0], road_rows[:, 0], road_rows[:, 1])
         measurement = measure_dwell(rows[:, 0], road_at_t, rows[:, 2], freq_hz, seg.end_s - window, seg.end_s,
                                     window, s.settle_tolerance)
@@ -437,7 +439,11 @@ class LiveAnalyzer:
         while self._closed and self._closed[0].end_s <= self._state.last_time_s:
             seg = self._closed.pop(0)
             self._track_body(seg)
-            done.append(self._measure(seg))
+            result = self._measure(seg)
+            if result is None:
+                self.rejected_dwells += 1
+            else:
+                done.append(result)
         if self._segment.cycles:
             self._track_body(self._segment)
         self.dwells.extend(done)
