@@ -133,3 +133,32 @@ def test_a_bad_road_is_refused_before_anything_starts(tmp_path):
     result = launch(tmp_path, '--freqs-hz', '-2.0', '--dwell-s', '2')
     assert result.returncode == 2
     assert "parameter 'freqs_hz'" in result.stderr
+
+
+def test_the_rig_runs_on_when_the_recorder_is_killed_and_the_launcher_says_so(tmp_path):
+    import os
+    import signal
+    import time
+    launcher = subprocess.Popen([sys.executable, '-m', 'skyhook_analysis.launcher', '--out', str(tmp_path),
+                                 '--freqs-hz', '2.0', '6.0', '--dwell-s', '6'],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        pid = None
+        while pid is None and time.monotonic() < deadline:       # the recorder, once the rig is stepping
+            listed = subprocess.run(['pgrep', '-f', f'skyhook_analysis/recorder --ros-args .*{tmp_path}/params.yaml'], capture_output=True,
+                                    text=True).stdout.split()
+            stepping = sum(f.stat().st_size for f in (tmp_path / 'bag').glob('*.mcap')) > 1_000_000
+            pid = int(listed[0]) if listed and stepping else None
+            time.sleep(0.1)
+        assert pid is not None, 'the recorder never ran'
+        os.kill(pid, signal.SIGKILL)
+        _, stderr = launcher.communicate(timeout=300)
+    finally:
+        if launcher.poll() is None:
+            launcher.kill()
+    assert launcher.returncode == 1, stderr[-3000:]
+    assert 'the rig goes on without recording' in stderr, stderr[-3000:]
+    analysis = json.loads((tmp_path / 'analysis.json').read_text())
+    assert [d['freq_hz'] for d in analysis['dwells']] == pytest.approx([2.0, 6.0], rel=1e-7)
+    assert (tmp_path / 'report.md').exists()

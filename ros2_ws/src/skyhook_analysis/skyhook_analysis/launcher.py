@@ -358,7 +358,7 @@ def _check_processes(processes, recorder_lost: bool) -> bool:
     for proc in processes:
         if proc.returncode in (None, 0):
             continue
-        if proc.name != RECORDER.name:
+        if proc.name != f'{RECORDER.package}/{RECORDER.executable}':
             raise LaunchError(f'{proc.name} exited with code {proc.returncode}; see {proc.log_path}')
         if not recorder_lost:
             print(f'\nwarning: the recorder exited with code {proc.returncode} (see {proc.log_path}); '
