@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from skyhook_plant.quarter_car import passive_transmissibility
+from skyhook_plant.quarter_car import ParameterError, passive_transmissibility
 
 from .rig_configuration import Predictions, RigConfiguration, configuration_problem
 
@@ -59,7 +59,7 @@ def offline_replica(config: RigConfiguration, results):
     from .transmissibility import measure_dwell
     setup = setup_from_parameters({**config.plant, **(config.controller or {})})
     profile = profile_from_parameters(road)
-    end_s = max(d.measurement.window_end_s for d, _ in results) + setup.plant.period_s
+    end_s = min(max(d.measurement.window_end_s for d, _ in results) + setup.plant.period_s, profile.duration_s)
     sim = setup.simulate(profile, end_s, initial_state=tuple(config.plant.get('initial_state', (0.0,) * 4)),
                          road_sample_period_s=float(road.get('sample_period_s', setup.plant.period_s)))
     road_x, _ = profile.sample(sim.t_s)
@@ -70,6 +70,15 @@ def offline_replica(config: RigConfiguration, results):
                           m.window_end_s - m.window_start_s)
         out.append((r.peak_ratio, r.harmonic_ratio))
     return out
+
+
+def _reference(what: str, compute, notes: list, *args):
+    """compute(*args), or None with a note: a reference that cannot be run must not cost the report."""
+    try:
+        return compute(*args)
+    except (ParameterError, ValueError) as err:
+        notes.append(f'{what} not run: {err}')
+        return None
 
 
 def write_report(out: Path, config: RigConfiguration, results, ride, delay, settings, offline_reference=True,
@@ -93,8 +102,9 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
     label = config.label()
     freqs = [d.freq_hz for d, _ in results]
     b = float(np.median([d.road_amplitude_m for d, _ in results])) if results else 0.01
-    dde = offline_numerics(config, freqs, b) if offline_reference else None
-    replica = offline_replica(config, results) if offline_reference else None
+    notes = []
+    dde = _reference('offline numerics (DDE)', offline_numerics, notes, config, freqs, b) if offline_reference else None
+    replica = _reference('offline replica', offline_replica, notes, config, results) if offline_reference else None
     rows = []
     for i, (dwell, prediction) in enumerate(results):
         m = dwell.measurement
@@ -166,6 +176,7 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
             f'{r["weighted_body_accel_rms_mps2"]:.4g} |')
     if not rows:
         lines.append('\nNo stationary harmonic dwell was found in the road signal.')
+    lines += [''] + notes if notes else []
     if any(not r['steady'] for r in rows):
         lines += ['', 'Not steady: the body\'s first-harmonic amplitude still changed by more than '
                       f'{settings.settle_tolerance:g} from one cycle to the next (largest change in the window in '
