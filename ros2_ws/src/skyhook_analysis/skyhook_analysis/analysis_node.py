@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -38,6 +39,7 @@ from .rig_configuration import Predictions, RigConfiguration, configuration_prob
 from .rig_report import relative_difference, write_report
 
 CONFIGURATION_SOURCES = ('auto', 'nodes', 'topic')
+WATCHED_STATUS = ('skyhook_plant: plant', 'skyhook_controller: controller')
 ROAD_PARAMETER_WAIT_S = 5.0   # the road's parameters are optional: wait this much longer for them, s
 BATCH_PERIOD_S = 0.02      # the loop drains its subscriptions this often (fewer wake-ups than one per message)
 SIGNAL_BODY, SIGNAL_STROKE, SIGNAL_TYRE = (topics.SIGNAL_NAMES.index(n) for n in
@@ -97,12 +99,16 @@ class AnalysisNode(Node):
         self._config_pub = self.create_publisher(String, topics.RIG_CONFIGURATION, QoSProfile(
             depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self._config_sub = self.create_subscription(String, topics.RIG_CONFIGURATION, ignore, rig_qos(10))
+        # The other nodes' status: the report says when the run was not the configured loop
+        # (the plant's fail-safe damper, rejected commands).
+        self._diagnostics_sub = self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, ignore, rig_qos(100))
+        self.node_status: dict[str, dict] = {}
         self._dwell_pub = self.create_publisher(JointState, topics.ANALYSIS_TRANSMISSIBILITY, rig_qos(1000))
         self._ride_pub = self.create_publisher(JointState, topics.ANALYSIS_RIDE, rig_qos(1000))
         self._diagnostics = DiagnosticsPublisher(self, 'skyhook_analysis: analysis')
         self._service_responder = ServiceResponder(self)
         self._reader = DirectReader(self, [self._state_sub, self._road_sub, self._signals_sub, self._command_sub,
-                                           self._config_sub])
+                                           self._config_sub, self._diagnostics_sub])
         ser = serialize_message
         self._wires = {
             topics.PLANT_STATE: joint_state_template(JointState, topics.STATE_JOINTS, ('position', 'velocity'),
@@ -263,6 +269,10 @@ class AnalysisNode(Node):
                 else:
                     self._feed(topic, rows)
         self._take_configuration_topic()
+        while (array := self._reader.take(self._diagnostics_sub)) is not None:
+            for status in array.status:
+                if status.name in WATCHED_STATUS:
+                    self.node_status[status.name] = {kv.key: kv.value for kv in status.values}
         return got
 
     def _feed(self, topic: str, rows) -> None:
@@ -396,7 +406,8 @@ class AnalysisNode(Node):
             report = write_report(Path(self._report_dir), self._config, self._results,
                                   self._analyzer.ride_summary(), self._delay, self.settings,
                                   offline_reference=self._offline_reference,
-                                  received=dict(self._received), rejected=self._rejects.total)
+                                  received=dict(self._received), rejected=self._rejects.total,
+                                  node_status=self.node_status)
             self.get_logger().info(f'report: {report}')
         return 0
 

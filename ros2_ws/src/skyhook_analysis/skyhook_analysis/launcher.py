@@ -379,6 +379,8 @@ def print_summary(analysis_json: Path, stream=sys.stderr) -> None:
               f'{r["offline_max_ratio"]:9.5f} '
               f'{r["averaging_ratio"]:9.5f} {100 * r["harmonic_vs_averaging"]:+7.2f}% '
               f'{r["passive_exact_ratio"]:9.5f} {"yes" if r["steady"] else "no":>6}', file=stream)
+    for warning in document.get('warnings', []):
+        print(f'warning: {warning}', file=stream)
     ride = document['ride']
     print(f'ride: Wk-weighted rms body acceleration {ride["weighted_body_accel_rms_mps2"]:.4g} m/s2, rms stroke '
           f'{1e3 * ride["stroke_rms_m"]:.4g} mm, rms dynamic tyre load {100 * ride["dynamic_tyre_load_rms_ratio"]:.3g} % '

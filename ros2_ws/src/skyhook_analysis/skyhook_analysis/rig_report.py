@@ -81,8 +81,25 @@ def _reference(what: str, compute, notes: list, *args):
         return None
 
 
+def run_warnings(node_status: dict) -> list[str]:
+    """What made the run differ from the configured loop, from the nodes' last diagnostics."""
+    plant = node_status.get('skyhook_plant: plant', {})
+    warnings = []
+    fallback = int(plant.get('fallback_steps', 0) or 0)
+    if fallback:
+        warnings.append(f'the plant ran {fallback} steps on its fail-safe damper ({plant.get("command_timeouts", "?")} '
+                        'command timeouts): there the run is not the configured loop, and differs from the replica')
+    for key in ('stale_commands', 'late_commands', 'missing_commands'):
+        if int(plant.get(key, 0) or 0):
+            warnings.append(f'plant {key.replace("_", " ")}: {plant[key]}')
+    rejected = sum(int(v) for k, v in plant.items() if k.startswith('rejected '))
+    if rejected:
+        warnings.append(f'the plant rejected {rejected} input messages')
+    return warnings
+
+
 def write_report(out: Path, config: RigConfiguration, results, ride, delay, settings, offline_reference=True,
-                 received=None, rejected: int = 0) -> Path:
+                 received=None, rejected: int = 0, node_status: dict | None = None) -> Path:
     """Write report.md, transmissibility.csv, transmissibility.png and analysis.json into `out`.
 
     Args:
@@ -94,6 +111,7 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
         settings: the AnalysisSettings used.
         offline_reference: also run the offline numerics at the measured frequencies.
         received, rejected: message counts per topic, rejected messages.
+        node_status: the plant's and controller's last diagnostics {status name: {key: value}}.
     Returns:
         The report's path.
     """
@@ -147,9 +165,11 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
         'delay': {'configured_s': config.tau_s, 'effective_s': config.effective_tau_s,
                   'realized_s': delay.realized_delay_s, 'spread_s': delay.spread_s,
                   'matched_commands': len(delay.lags_ns)},
-        'received': received or {}, 'rejected': rejected}, indent=1, default=_json_value), encoding='utf-8')
+        'received': received or {}, 'rejected': rejected, 'node_status': node_status or {},
+        'warnings': run_warnings(node_status or {})}, indent=1, default=_json_value), encoding='utf-8')
 
     lines = ['# skyhook rig: live analysis', '', f'**{label}**', '']
+    lines += [f'**Warning:** {w}.' for w in run_warnings(node_status or {})] + ([''] if node_status else [])
     lines += _configuration_lines(config, delay)
     lines += ['', '![transmissibility](transmissibility.png)', '',
               f'Transmissibility |x2| / b of each dwell the analysis found in the road signal, measured over its '

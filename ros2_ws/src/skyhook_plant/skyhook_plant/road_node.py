@@ -13,6 +13,7 @@ import time
 import numpy as np
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -20,8 +21,9 @@ from .node_support import (EXIT_RUNTIME_FAILURE, OK, DiagnosticsPublisher, PeerW
                            flush_publishers, run_node)
 from .quarter_car import ParameterError, require_non_negative, require_positive
 from .road import PROFILE_KINDS, make_profile
-from .ros_io import DirectReader, ServiceResponder, ignore, rig_qos, set_stamp, stamp_to_ns
+from .ros_io import DirectReader, ServiceResponder, ignore, rig_qos, stamp_to_ns
 from .topics import CLOCK, ROAD_JOINTS, ROAD_PROFILE
+from .wire import joint_state_template
 
 NS_PER_S = 1_000_000_000
 CHUNK = 1000  # samples computed per numpy call
@@ -82,7 +84,9 @@ class RoadNode(Node):
         self._reader = DirectReader(self, [self._clock_sub])
         self._diagnostics = DiagnosticsPublisher(self, 'skyhook_plant: road')
         self._service_responder = ServiceResponder(self)
-        self._msg = JointState(name=list(ROAD_JOINTS))
+        # Samples go out as bytes in the canonical layout (no message objects per sample).
+        self._wire = joint_state_template(JointState, ROAD_JOINTS, ('position', 'velocity'), (1, 1),
+                                          serialize_message)
         self._next_index = 0
         self._clock_ns = 0
         self.get_logger().info(f'road ready: {self._profile!r}, duration {duration_s} s, '
@@ -133,16 +137,13 @@ class RoadNode(Node):
         last = until_ns // self._period_ns
         if self._last_index is not None:
             last = min(last, self._last_index)
-        msg = self._msg
+        encode, publish = self._wire.encode, self._pub.publish
         while self._next_index <= last:
             indices = np.arange(self._next_index, min(last, self._next_index + CHUNK - 1) + 1)
             stamps = indices * self._period_ns
             x, v = self._profile.sample(stamps * 1e-9)
             for stamp, xi, vi in zip(stamps.tolist(), np.atleast_1d(x).tolist(), np.atleast_1d(v).tolist()):
-                set_stamp(msg.header.stamp, stamp)
-                msg.position = (xi,)
-                msg.velocity = (vi,)
-                self._pub.publish(msg)
+                publish(encode(stamp, xi, vi))
             self._next_index = int(indices[-1]) + 1
 
 
