@@ -32,6 +32,7 @@ from .recording import IGNORED_TOPICS, ReceiptClock, RecorderConfig, Received, S
 
 TAKE_BATCH = 2000          # messages taken from one subscription per round (bounds memory)
 WAIT_TIMEOUT_S = 0.1       # how often the loop checks for a stop request
+BATCH_PERIOD_S = 0.02      # after a round, let messages gather this long: ~50 wake-ups/s, not one per message
 GRAPH_POLL_S = 1.0
 STATUS_PERIOD_S = 5.0
 
@@ -157,8 +158,10 @@ class Recorder(Node):
                     wait_set.add_subscription(topic.subscription.handle)
                 wait_set.wait(int((WAIT_TIMEOUT_S if self._ready else 0.01) * 1e9))
                 self._check_ready()
-                self._record_round()
+                taken = self._record_round()
                 self._housekeeping()
+                if taken and self._ready:
+                    time.sleep(BATCH_PERIOD_S)
             while self._record_round():   # drain what arrived before the stop request
                 pass
         except BagError as exc:
