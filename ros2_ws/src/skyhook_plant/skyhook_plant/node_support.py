@@ -127,11 +127,15 @@ class PeerWatch:
 def flush_publishers(publishers, timeout_s: float = 5.0) -> None:
     """Wait until reliable subscribers acknowledged everything published (before exit).
 
-    Returns as soon as all is acknowledged; the timeout is longer than Fast DDS's 3 s
-    heartbeat period, so a sample the transport dropped near the end is still repaired.
+    Returns as soon as all is acknowledged, after timeout_s at most in all (one deadline
+    for every publisher: a subscriber that died without leaving the graph, e.g. a killed
+    recorder, never acknowledges, and must not cost timeout_s per publisher). The timeout
+    is longer than Fast DDS's 3 s heartbeat period, so a sample the transport dropped
+    near the end is still repaired; the publishers' repairs run in parallel meanwhile.
     """
+    deadline_s = time.monotonic() + timeout_s
     for publisher in publishers:
-        publisher.wait_for_all_acked(Duration(seconds=timeout_s))
+        publisher.wait_for_all_acked(Duration(seconds=max(0.0, deadline_s - time.monotonic())))
 
 
 def run_node(node_factory, args=None, startup_errors=(), runtime_errors=(),
