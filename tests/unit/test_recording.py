@@ -86,6 +86,7 @@ def test_replay_config_refusals():
                          ({'start_offset_s': 2.0, 'stop_offset_s': 1.0}, 'stop_offset_s'),
                          ({'lockstep_topic': '/plant/state'}, 'lockstep_reply_topic'),
                          ({'topics': ('/clock',)}, 'topics'), ({'reply_timeout_s': 0.0}, 'reply_timeout_s'),
+                         ({'clock_silent_timeout_s': -1.0}, 'clock_silent_timeout_s'),
                          ({'topics': ('/road/profile',), 'lockstep_topic': '/plant/state',
                            'lockstep_reply_topic': '/damper/command'}, 'lockstep_topic')]:
         with pytest.raises(ParameterError, match=name):

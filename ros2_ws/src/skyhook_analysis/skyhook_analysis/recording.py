@@ -27,6 +27,8 @@ RIG_TOPIC_TYPES = {
 }
 # Graph topics never recorded by discovery (ROS infrastructure).
 IGNORED_TOPICS = ('/rosout', '/parameter_events')
+# Follow mode: the followed /clock has gone once it has had no publisher for this long.
+CLOCK_GONE_TIMEOUT_S = 2.0
 
 
 def parse_topic_spec(spec: str) -> tuple[str, str]:
@@ -213,6 +215,10 @@ class ReplayConfig:
             min_subscribers subscribers before starting (>= 0).
         min_subscribers: subscribers each played topic (and /clock) must have (>= 0),
             e.g. 2 for a fresh plant plus a recorder.
+        clock_silent_timeout_s: follow mode: stop once the followed clock, after it
+            started, has not advanced for this long (a killed plant stays discovered
+            until its DDS lease runs out), s (>= 0, 0 = never); a clock without a
+            publisher stops the replay after CLOCK_GONE_TIMEOUT_S already.
     """
 
     bag: str
@@ -229,13 +235,15 @@ class ReplayConfig:
     reply_timeout_s: float = 5.0
     wait_for_subscribers_s: float = 5.0
     min_subscribers: int = 1
+    clock_silent_timeout_s: float = 10.0
 
     def __post_init__(self):
         if not self.bag:
             raise ParameterError('bag', self.bag, 'must name a bag directory or .mcap file')
         for name, value in (('rate', self.rate), ('start_offset_s', self.start_offset_s),
                             ('preview_s', self.preview_s), ('clock_period_s', self.clock_period_s),
-                            ('wait_for_subscribers_s', self.wait_for_subscribers_s)):
+                            ('wait_for_subscribers_s', self.wait_for_subscribers_s),
+                            ('clock_silent_timeout_s', self.clock_silent_timeout_s)):
             if not (math.isfinite(value) and value >= 0):
                 raise ParameterError(name, value, '>= 0 (finite)')
         if isinstance(self.min_subscribers, bool) or int(self.min_subscribers) != self.min_subscribers \

@@ -10,7 +10,9 @@ Two time sources:
 - `publish_clock: false`: another node owns /clock (a fresh plant fed a recorded road);
   the replay never publishes /clock and sends each message once that clock has reached
   its header.stamp - preview_s (log time for messages without a header), so the road
-  samples stay ahead of the plant's clock the way the road node sends them.
+  samples stay ahead of the plant's clock the way the road node sends them. When that
+  clock's owner has gone (the plant ended or was killed), the replay stops, as the road
+  node does.
 
 The recorded /clock is never replayed as such.
 """
@@ -26,12 +28,12 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 
 from skyhook_plant import topics as rig
-from skyhook_plant.node_support import declare, run_node
+from skyhook_plant.node_support import PeerWatch, declare, run_node
 from skyhook_plant.quarter_car import ParameterError
 
 from .bag import NS_PER_S, BagError, BagReader, leading_time_ns
 from .recorder_node import message_class
-from .recording import RIG_TOPIC_TYPES, ReplayConfig, parse_remap
+from .recording import CLOCK_GONE_TIMEOUT_S, RIG_TOPIC_TYPES, ReplayConfig, parse_remap
 
 POLL_S = 0.05
 IDLE_WARN_S = 5.0
@@ -70,7 +72,10 @@ class Replay(Node):
             reply_timeout_s=float(d('reply_timeout_s', 5.0, 'wait for an answer at most this long, s (> 0)')),
             wait_for_subscribers_s=float(d('wait_for_subscribers_s', 5.0,
                                            'wait this long for subscribers before playing, s')),
-            min_subscribers=int(d('min_subscribers', 1, 'subscribers each played topic must have first')))
+            min_subscribers=int(d('min_subscribers', 1, 'subscribers each played topic must have first')),
+            clock_silent_timeout_s=float(d('clock_silent_timeout_s', 10.0,
+                                           'follow mode: stop when the followed /clock has not advanced for '
+                                           'this long after it started, s (0 = never)')))
         p = lambda name: self.get_parameter(name).value  # noqa: E731
         d('qos_depth', rig.RIG_QOS_DEPTH, 'keep-last depth of the reliable publishers (>= 1)')
         depth = int(p('qos_depth'))
@@ -103,6 +108,7 @@ class Replay(Node):
         self._stamped = {t for t in self.played
                          if self.reader.topics[t].definition.startswith('std_msgs/Header header')}
         self.followed_clock_ns: int | None = None
+        self.clock_watch = PeerWatch(CLOCK_GONE_TIMEOUT_S, self.config.clock_silent_timeout_s)
 
     def _choose_topics(self) -> list[str]:
         available = self.reader.topics
@@ -176,7 +182,7 @@ class Replay(Node):
         wait_set.wait(int(timeout_s * 1e9))
 
     def _follow_until(self, t_ns: int) -> bool:
-        """Block until the followed /clock + preview_s reaches t_ns; False if stopped."""
+        """Block until the followed /clock + preview_s reaches t_ns; False if stopped or the clock has gone."""
         lead_ns = round(self.config.preview_s * NS_PER_S)
         last_change = time.monotonic()
         while True:
@@ -188,9 +194,15 @@ class Replay(Node):
                 if self.followed_clock_ns is None or t > self.followed_clock_ns:
                     self.followed_clock_ns = t
                     last_change = time.monotonic()
+                    self.clock_watch.seen()
             if (self.followed_clock_ns or 0) + lead_ns >= t_ns:
                 return True
             if self._stop:
+                return False
+            if self.clock_watch.gone(self.clock_sub.get_publisher_count()):
+                self.get_logger().info(f'followed {rig.CLOCK} stopped at {self.followed_clock_ns * 1e-9:.6f} s '
+                                       f'({self.clock_watch.silent_for_s():.1f} s ago): its owner has gone; '
+                                       f'stopping before the message at {t_ns} ns')
                 return False
             if time.monotonic() - last_change > IDLE_WARN_S:
                 self.get_logger().warn(f'followed {rig.CLOCK} stands at {self.followed_clock_ns} ns, '
