@@ -22,13 +22,12 @@ from __future__ import annotations
 import sys
 import time
 
-from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from skyhook_plant import topics as rig
-from skyhook_plant.node_support import PeerWatch, declare, run_node
+from skyhook_plant.node_support import PeerWatch, declare, flush_publishers, run_node
 from skyhook_plant.quarter_car import ParameterError
 
 from .bag import NS_PER_S, BagError, BagReader, leading_time_ns
@@ -268,9 +267,8 @@ class Replay(Node):
             if message.topic == cfg.lockstep_topic:
                 if not self._await_reply(leading_time_ns(message.data)):
                     break
-        for pub in [*self.publishers_by_topic.values(), self.clock_pub]:
-            if pub is not None:
-                pub.wait_for_all_acked(Duration(seconds=cfg.reply_timeout_s))
+        flush_publishers([p for p in [*self.publishers_by_topic.values(), self.clock_pub] if p is not None],
+                         cfg.reply_timeout_s)
         counts = ', '.join(f'{k} {v}' for k, v in self.published.items())
         self.get_logger().info(f'replay done: {counts}')
         return 0
