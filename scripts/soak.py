@@ -18,8 +18,8 @@ progress. At the end it checks, and prints:
 
 Writes OUT/rss.csv (the samples), OUT/logs/, OUT/plant_summary.json and the bag
 (removed after the checks unless --keep-bag). Exit code 0 when every check passes,
-1 when a check fails, 3 when the rig itself failed (a node exited with an error, or the
-run exceeded --timeout-s).
+1 when a check fails, 2 for bad options (or an --out that is not a soak's output), 3 when
+the rig itself failed (a node exited with an error, or the run exceeded --timeout-s).
 
 Usage (after scripts/setup.sh and source scripts/env.sh):
     python scripts/soak.py                          # 3600 s of sim time (about 25-40 min here)
@@ -376,11 +376,23 @@ def print_checks(checks: list[Check], out=print) -> bool:
     return all(c.ok for c in checks)
 
 
+def replace_output(out: Path) -> None:
+    """Clear `out` for a new soak: an earlier soak's output is removed, anything else refused.
+
+    Raises:
+        FileExistsError: `out` holds something other than a soak's output.
+    """
+    if not out.exists() or (out.is_dir() and not any(out.iterdir())):
+        return
+    if not (out / 'logs' / 'overrides.yaml').is_file():
+        raise FileExistsError(f'{out} exists and is not the output of a soak run; not replacing it')
+    shutil.rmtree(out)
+
+
 def run_soak(out: Path, sim_s: float, sample_s: float, warmup_s: float, bound_mib: float, timeout_s: float,
              keep_bag: bool = True, progress=print) -> tuple[int, list[Check]]:
     """One soak: the rig, the RSS samples (OUT/rss.csv), the checks; (exit code, checks)."""
-    if out.exists():
-        shutil.rmtree(out)
+    replace_output(out)
     rig = RecordedRig(out, RigSetup(sim_s))
     try:
         started = time.monotonic()
@@ -399,7 +411,10 @@ def run_soak(out: Path, sim_s: float, sample_s: float, warmup_s: float, bound_mi
     progress(f'rig done: {summary["steps"]} steps, {sim_s:g} s sim in {wall_s:.0f} s wall '
              f'({sim_s / wall_s:.2f}x real time, {summary["steps_per_s"]:.0f} steps/s in the plant), '
              f'bag {sum(f.stat().st_size for f in rig.bag.iterdir()) / 2**20:.0f} MiB')
-    checks = check_memory(memory_figures(samples, warmup_s), bound_mib)
+    try:
+        checks = check_memory(memory_figures(samples, warmup_s), bound_mib)
+    except ValueError as exc:   # too few samples to judge the memory: a failed check, not a crash
+        checks = [Check('RSS growth', False, str(exc))]
     checks += check_messages(rig.bag, rig.published(), summary['steps'])
     checks.append(Check('plant kept control', summary['command_timeouts'] == 0 and summary['fallback_steps'] == 0,
                         f'command_timeouts {summary["command_timeouts"]}, fallback_steps {summary["fallback_steps"]}'))
@@ -412,20 +427,22 @@ def run_soak(out: Path, sim_s: float, sample_s: float, warmup_s: float, bound_mi
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--sim-s', type=float, default=3600.0, help='sim time to run, s (default 3600)')
-    parser.add_argument('--sample-s', type=float, default=10.0, help='wall time between RSS samples, s')
+    parser.add_argument('--sample-s', type=float, default=10.0, help='wall time between RSS samples, s (default 10)')
     parser.add_argument('--warmup-s', type=float, default=None,
                         help='sim time before memory growth counts, s (default a tenth of --sim-s)')
     parser.add_argument('--rss-bound-mib', type=float, default=RSS_BOUND_MIB,
                         help=f'largest RSS growth per node after the warm-up, MiB (default {RSS_BOUND_MIB:g})')
     parser.add_argument('--timeout-s', type=float, default=None,
                         help='wall-time limit for the run, s (default 2 s per sim second + 300 s)')
-    parser.add_argument('--out', type=Path, default=ROOT / 'out' / 'soak', help='output folder (replaced)')
+    parser.add_argument('--out', type=Path, default=ROOT / 'out' / 'soak', help='output folder (default out/soak; an earlier soak output there is replaced)')
     parser.add_argument('--keep-bag', action='store_true', help='keep OUT/bag after the checks')
     parser.add_argument('--domain-id', type=int, default=None,
                         help='ROS_DOMAIN_ID to use (default: claim a free one, as the tests do)')
     args = parser.parse_args(argv)
     if args.sim_s <= 0 or args.sample_s <= 0:
         parser.error('--sim-s and --sample-s must be > 0')
+    if args.warmup_s is not None and not 0 <= args.warmup_s < args.sim_s:
+        parser.error('--warmup-s must be >= 0 and shorter than --sim-s')
     if args.domain_id is None:
         domain_id, _lock = claim_domain_id()
     else:
@@ -436,8 +453,12 @@ def main(argv=None) -> int:
     print(f'soak: {args.sim_s:g} s sim, RSS every {args.sample_s:g} s, warm-up {warmup_s:g} s sim, bound '
           f'{args.rss_bound_mib:g} MiB; ROS_DOMAIN_ID {domain_id}; {platform.machine()}, {os.cpu_count()} cores, '
           f'python {platform.python_version()}; out {args.out}', flush=True)
-    code, _ = run_soak(args.out, args.sim_s, args.sample_s, warmup_s, args.rss_bound_mib, timeout_s,
-                       keep_bag=args.keep_bag, progress=lambda text: print(text, flush=True))
+    try:
+        code, _ = run_soak(args.out, args.sim_s, args.sample_s, warmup_s, args.rss_bound_mib, timeout_s,
+                           keep_bag=args.keep_bag, progress=lambda text: print(text, flush=True))
+    except FileExistsError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 2
     print(f'soak {"passed" if code == 0 else "FAILED"} (exit {code}); RSS samples in {args.out / "rss.csv"}')
     return code
 
