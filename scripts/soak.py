@@ -8,8 +8,10 @@ progress. At the end it checks, and prints:
 
 - memory: each node's RSS growth after the warm-up (largest sample after it minus the
   sample at its end) is within the bound (default 32 MiB: a leak of one small object
-  per control step, about 60 bytes, grows by 200 MiB in an hour of sim time, while the
-  recorder's only growing state, one chunk index per 256 KiB chunk, is a few MiB);
+  per control step, about 60 bytes, grows by 200 MiB in an hour of sim time, while what
+  may grow legitimately stays below it: the recorder's chunk indexes, one per 256 KiB
+  chunk, a few MiB an hour, and the DDS histories, allocated as a lagging subscriber
+  makes them fill, about 10 MiB per jump seen here);
 - nothing lost: every topic's message count in the bag equals what its publisher sent
   (plant summary, the road's and the controller's final counts), and the recorder saw
   no sequence gap;
@@ -57,8 +59,15 @@ EXIT_CHECK_FAILED = 1
 EXIT_RIG_FAILED = 3
 
 
-def claim_domain_id(ids=range(10, 100)) -> tuple[int, object]:
-    """A ROS_DOMAIN_ID no test run or other soak holds (the tests' lock file per id) and its lock."""
+# Domain ids 215-232 are valid on Linux (their ports lie above the ephemeral range) and
+# nothing else here picks them: the test runs claim 10-99, while the launcher and the
+# benchmarks draw ids from 1-200 at random without a claim, which for an hour-long run
+# would sooner or later mean another rig's messages on the soak's topics.
+SOAK_DOMAIN_IDS = range(215, 233)
+
+
+def claim_domain_id(ids=SOAK_DOMAIN_IDS) -> tuple[int, object]:
+    """A ROS_DOMAIN_ID no other soak (or test run) holds, by the tests' lock file per id, and its lock."""
     ids = list(ids)
     random.shuffle(ids)
     for domain_id in ids:
@@ -69,7 +78,7 @@ def claim_domain_id(ids=range(10, 100)) -> tuple[int, object]:
             handle.close()
             continue
         return domain_id, handle
-    raise RuntimeError('no free ROS_DOMAIN_ID in 10..99')
+    raise RuntimeError(f'no free ROS_DOMAIN_ID in {ids[0]}..{ids[-1]}')
 
 
 def paper_config() -> Path:
@@ -90,6 +99,11 @@ class RigSetup:
         extra_state_subscribers: subscribers of /plant/state besides the controller and
             the recorder (a test's probe) the plant waits for before step 0.
         recorder: extra recorder parameters (e.g. chunk_size_bytes).
+        command_timeout_s: the plant's wait for a command before its fail-safe, s. Longer
+            than Fast DDS's 3 s heartbeat period, within which a sample the transport
+            dropped is repaired: with paper.yaml's 1 s the plant fell into its fail-safe
+            six times in 40 min on the loaded machine (an answer over 1 s late), which
+            changes the run; here the timeout only catches a controller that has gone.
     """
 
     sim_s: float
@@ -97,6 +111,7 @@ class RigSetup:
     tau_s: float = 0.01
     extra_state_subscribers: int = 0
     recorder: dict = field(default_factory=dict)
+    command_timeout_s: float = 10.0
 
 
 class RecordedRig:
@@ -146,6 +161,7 @@ class RecordedRig:
         path.write_text(yaml.safe_dump({
             'plant': {'ros__parameters': {
                 'damper_mode': 'force', 'mode': 'lockstep', 'duration_s': float(setup.sim_s),
+                'command_timeout_s': float(setup.command_timeout_s),
                 'min_state_subscribers': 2 + setup.extra_state_subscribers,
                 'summary_file': str(self.summary_file)}},
             'road': {'ros__parameters': {'min_subscribers': 2, 'use_sim_time': True, 'stepped_sine': {
@@ -437,7 +453,7 @@ def main(argv=None) -> int:
     parser.add_argument('--out', type=Path, default=ROOT / 'out' / 'soak', help='output folder (default out/soak; an earlier soak output there is replaced)')
     parser.add_argument('--keep-bag', action='store_true', help='keep OUT/bag after the checks')
     parser.add_argument('--domain-id', type=int, default=None,
-                        help='ROS_DOMAIN_ID to use (default: claim a free one, as the tests do)')
+                        help='ROS_DOMAIN_ID to use (default: claim a free one in 215-232)')
     args = parser.parse_args(argv)
     if args.sim_s <= 0 or args.sample_s <= 0:
         parser.error('--sim-s and --sample-s must be > 0')
