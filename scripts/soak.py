@@ -82,6 +82,7 @@ def claim_domain_id(ids=SOAK_DOMAIN_IDS) -> tuple[int, object]:
 
 
 def paper_config() -> Path:
+    """The installed config/paper.yaml (the main job's parameters)."""
     return Path(get_package_share_directory('skyhook_analysis')) / 'config' / 'paper.yaml'
 
 
@@ -207,6 +208,7 @@ class RecordedRig:
         return codes
 
     def summary(self) -> dict:
+        """The plant's JSON run summary (written at its exit)."""
         return json.loads(self.summary_file.read_text())
 
     def published(self) -> dict[str, int]:
@@ -219,6 +221,7 @@ class RecordedRig:
                 '/damper/command': int(controller.group(1)) if controller else -1}
 
     def log_tails(self, chars: int = 1500) -> str:
+        """The end of every node's log, for a failure message."""
         return '\n'.join(f'--- {name}\n{node.log_text()[-chars:]}' for name, node in self.nodes.items())
 
 
@@ -245,6 +248,8 @@ def rss_kib(pid: int) -> int | None:
 
 @dataclass(frozen=True)
 class RssSample:
+    """One look at every node: wall and sim time since the start, s; VmRSS per node, KiB (None: exited)."""
+
     wall_s: float
     sim_s: float
     rss_kib: dict[str, int | None]
@@ -302,6 +307,7 @@ def sample_until_plant_ends(rig: RecordedRig, sample_s: float, timeout_s: float,
 
 
 def write_rss_csv(path: Path, samples: list[RssSample]) -> None:
+    """The samples as CSV: wall_s, sim_s, then <node>_rss_kib per node (empty once it exited)."""
     names = list(samples[0].rss_kib) if samples else list(NODES)
     with open(path, 'w', newline='', encoding='utf-8') as handle:
         out = csv.writer(handle)
@@ -313,6 +319,8 @@ def write_rss_csv(path: Path, samples: list[RssSample]) -> None:
 
 @dataclass(frozen=True)
 class Check:
+    """One soak check: what, whether it passed, and the figures behind it."""
+
     name: str
     ok: bool
     detail: str
