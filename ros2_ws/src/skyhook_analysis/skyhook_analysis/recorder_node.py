@@ -28,7 +28,7 @@ from skyhook_plant.ros_io import ServiceResponder
 from skyhook_plant.topics import RIG_QOS_DEPTH
 
 from .bag import BagError, BagWriter, OfferedQos, message_type
-from .recording import IGNORED_TOPICS, ReceiptClock, RecorderConfig, Received, SequenceGaps
+from .recording import IGNORED_TOPICS, LATCHED_TOPICS, ReceiptClock, RecorderConfig, Received, SequenceGaps
 
 TAKE_BATCH = 2000          # messages taken from one subscription per round (bounds memory)
 WAIT_TIMEOUT_S = 0.1       # how often the loop checks for a stop request
@@ -138,7 +138,11 @@ class Recorder(Node):
             Path(self.config.ready_file).unlink(missing_ok=True)
 
     def _subscribe(self, name: str, msgtype: str) -> None:
-        sub = self.create_subscription(message_class(msgtype), name, lambda _m: None, self.qos, raw=True)
+        qos = self.qos
+        if name in LATCHED_TOPICS:
+            qos = QoSProfile(depth=self.config.qos_depth, reliability=ReliabilityPolicy.RELIABLE,
+                             history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        sub = self.create_subscription(message_class(msgtype), name, lambda _m: None, qos, raw=True)
         self.topics[name] = _Topic(name, msgtype, sub)
 
     def run(self) -> int:

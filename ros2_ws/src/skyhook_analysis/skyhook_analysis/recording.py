@@ -28,6 +28,9 @@ RIG_TOPIC_TYPES = {
     rig.ANALYSIS_RIDE: 'sensor_msgs/msg/JointState',
     rig.RIG_CONFIGURATION: 'std_msgs/msg/String',
 }
+# Rig topics published latched (transient local): recorded with a transient-local
+# subscription, so the message is in the bag even if it was sent before the match.
+LATCHED_TOPICS = (rig.RIG_CONFIGURATION,)
 # Graph topics never recorded by discovery (ROS infrastructure).
 IGNORED_TOPICS = ('/rosout', '/parameter_events')
 # Follow mode: the followed /clock has gone once it has had no publisher for this long.
