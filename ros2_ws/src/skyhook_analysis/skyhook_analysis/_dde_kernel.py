@@ -163,63 +163,83 @@ def _sliding_force(car, x1, v1, x2, v2, xin, vin, fa, fb, mode):
 
 
 @nb.njit(cache=True, inline='always')
-def _rhs(car, cfg, X, hx, hd, st, k, kk, theta, coeff, mode, out):
-    """Derivative of X = (x1, v1, x2, v2) at time (k + theta) h; returns the force."""
-    code, cmin, cmax, tau_steps, h, w, b, M = (int(cfg[0]), cfg[1], cfg[2], cfg[3], cfg[4],
-                                               cfg[5], cfg[6], int(cfg[7]))
-    x1, v1, x2, v2 = X[0], X[1], X[2], X[3]
+def _inputs(cfg, hx, hd, st, k, kk, theta):
+    """Road (x_in, v_in) and delayed relative velocity at time (k + theta) h.
+
+    The parts of the right-hand side that depend on the time only: RK4 stages at one
+    time share them.
+    """
     xin, vin = _road(cfg, kk, theta)
+    vrd = 0.0
+    if int(cfg[0]) != PASSIVE and cfg[3] > 0.0:
+        v1d, v2d = _delayed_vel(hx, hd, st, k, theta, cfg[3], cfg[4])
+        vrd = v2d - v1d
+    return xin, vin, vrd
+
+
+@nb.njit(cache=True, inline='always')
+def _deriv(car, cfg, x1, v1, x2, v2, xin, vin, vrd, coeff, mode):
+    """Derivative of (x1, v1, x2, v2) given the time's inputs (see _inputs)."""
+    code, cmin, cmax, tau_steps = int(cfg[0]), cfg[1], cfg[2], cfg[3]
     vr = v2 - v1
     if code == PASSIVE:
         force = coeff * vr
     else:
-        if tau_steps > 0.0:
-            v1d, v2d = _delayed_vel(hx, hd, st, k, theta, tau_steps, h)
-            vrd = v2d - v1d
-        else:
+        if not tau_steps > 0.0:
             vrd = vr
         if mode == FREE:
             force = coeff * (vr if code == COEFFICIENT else vrd)
         else:
             force, _ = _sliding_force(car, x1, v1, x2, v2, xin, vin, cmax * vrd, cmin * vrd, mode)
     a1, a2 = _acc(car, x1, v1, x2, v2, xin, vin, force)
-    out[0] = v1
-    out[1] = a1
-    out[2] = v2
-    out[3] = a2
-    return force
+    return v1, a1, v2, a2
+
+
+@nb.njit(cache=True, inline='always')
+def _rhs(car, cfg, X, hx, hd, st, k, kk, theta, coeff, mode, out):
+    """Derivative of X = (x1, v1, x2, v2) at time (k + theta) h, into out."""
+    xin, vin, vrd = _inputs(cfg, hx, hd, st, k, kk, theta)
+    out[0], out[1], out[2], out[3] = _deriv(car, cfg, X[0], X[1], X[2], X[3], xin, vin, vrd,
+                                            coeff, mode)
 
 
 @nb.njit(cache=True)
-def _rk4(car, cfg, X, hx, hd, st, k, kk, th0, th1, coeff, mode, d0, d1, work):
-    """RK4 from step fraction th0 to th1 in place on X; d0, d1 get the end derivatives."""
+def _rk4(car, cfg, X, hx, hd, st, k, kk, th0, th1, coeff, mode, d0, d1, have_d0):
+    """RK4 from step fraction th0 to th1 in place on X; d0, d1 get the end derivatives.
+
+    have_d0: d0 already holds the derivative at th0 (the previous sub-step's end
+    derivative, same state, time and damper: first same as last), so it is not evaluated
+    again. The time's inputs are evaluated once per stage time: k2 and k3 share the
+    midpoint's, k4 and the end derivative th1's.
+    """
     h = cfg[4]
     dt = (th1 - th0) * h
+    x1, v1, x2, v2 = X[0], X[1], X[2], X[3]
+    if have_d0:
+        p1, p2, p3, p4 = d0[0], d0[1], d0[2], d0[3]
+    else:
+        xin, vin, vrd = _inputs(cfg, hx, hd, st, k, kk, th0)
+        p1, p2, p3, p4 = _deriv(car, cfg, x1, v1, x2, v2, xin, vin, vrd, coeff, mode)
+        d0[0], d0[1], d0[2], d0[3] = p1, p2, p3, p4
     if dt <= 0.0:
-        _rhs(car, cfg, X, hx, hd, st, k, kk, th0, coeff, mode, d0)
         for i in range(4):
             d1[i] = d0[i]
         return
-    k1 = work[0]
-    k2 = work[1]
-    k3 = work[2]
-    k4 = work[3]
-    y = work[4]
     thm = 0.5 * (th0 + th1)
-    _rhs(car, cfg, X, hx, hd, st, k, kk, th0, coeff, mode, k1)
-    for i in range(4):
-        y[i] = X[i] + 0.5 * dt * k1[i]
-    _rhs(car, cfg, y, hx, hd, st, k, kk, thm, coeff, mode, k2)
-    for i in range(4):
-        y[i] = X[i] + 0.5 * dt * k2[i]
-    _rhs(car, cfg, y, hx, hd, st, k, kk, thm, coeff, mode, k3)
-    for i in range(4):
-        y[i] = X[i] + dt * k3[i]
-    _rhs(car, cfg, y, hx, hd, st, k, kk, th1, coeff, mode, k4)
-    for i in range(4):
-        d0[i] = k1[i]
-        X[i] = X[i] + dt / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
-    _rhs(car, cfg, X, hx, hd, st, k, kk, th1, coeff, mode, d1)
+    xin, vin, vrd = _inputs(cfg, hx, hd, st, k, kk, thm)
+    q1, q2, q3, q4 = _deriv(car, cfg, x1 + 0.5 * dt * p1, v1 + 0.5 * dt * p2,
+                            x2 + 0.5 * dt * p3, v2 + 0.5 * dt * p4, xin, vin, vrd, coeff, mode)
+    r1, r2, r3, r4 = _deriv(car, cfg, x1 + 0.5 * dt * q1, v1 + 0.5 * dt * q2,
+                            x2 + 0.5 * dt * q3, v2 + 0.5 * dt * q4, xin, vin, vrd, coeff, mode)
+    xin, vin, vrd = _inputs(cfg, hx, hd, st, k, kk, th1)
+    s1, s2, s3, s4 = _deriv(car, cfg, x1 + dt * r1, v1 + dt * r2, x2 + dt * r3, v2 + dt * r4,
+                            xin, vin, vrd, coeff, mode)
+    x1 = x1 + dt / 6.0 * (p1 + 2.0 * (q1 + r1) + s1)
+    v1 = v1 + dt / 6.0 * (p2 + 2.0 * (q2 + r2) + s2)
+    x2 = x2 + dt / 6.0 * (p3 + 2.0 * (q3 + r3) + s3)
+    v2 = v2 + dt / 6.0 * (p4 + 2.0 * (q4 + r4) + s4)
+    X[0], X[1], X[2], X[3] = x1, v1, x2, v2
+    d1[0], d1[1], d1[2], d1[3] = _deriv(car, cfg, x1, v1, x2, v2, xin, vin, vrd, coeff, mode)
 
 
 @nb.njit(cache=True)
@@ -292,16 +312,32 @@ def _root_hermite(y0, d0, y1, d1, hs):
     return best
 
 
+@nb.njit(cache=True, inline='always')
+def _take_d1(d1_coeff, coeff, d0, d1):
+    """Whether d1 (end of the last sub-step) is the next sub-step's first stage; copies it to d0."""
+    if d1_coeff != coeff:
+        return False
+    for i in range(4):
+        d0[i] = d1[i]
+    return True
+
+
 @nb.njit(cache=True)
-def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0):
+def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0, d1_coeff):
     """Advance X over one step [k h, (k+1) h]; st: see EVENTS above.
 
     Stores nothing; the caller writes X and d1 (derivative at the new grid point) into
-    the ring buffers. Returns the number of switching events in the step.
+    the ring buffers. d1_coeff: the damper coefficient d1 was evaluated with at X, the
+    end of the previous step, or NaN if it must not be reused (X changed since, or
+    sliding); the first RK4 stage reuses d1 when the coefficient is the same. Returns
+    (number of switching events in the step, the same for this step's end).
     """
     code, cmin, cmax, tau_steps, h = int(cfg[0]), cfg[1], cfg[2], cfg[3], cfg[4]
     events = 0
-    tmp = work[7]
+    tmp = work[2]
+    if kk == 0:
+        # The road table's last point (2 pi) is not bit-equal to its first (0).
+        d1_coeff = np.nan
     ring = (st.shape[0] - EVENTS) // EVENT_FIELDS
     look = int(st[LOOK])
     tail = int(st[TAIL])
@@ -309,15 +345,16 @@ def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0):
         look += 1
     st[LOOK] = look
     if code == PASSIVE:
-        _rk4(car, cfg, X, hx, hd, st, k, kk, 0.0, 1.0, cfg[8], FREE, d0, d1, work)
-        return 0
+        reuse = _take_d1(d1_coeff, cfg[8], d0, d1)
+        _rk4(car, cfg, X, hx, hd, st, k, kk, 0.0, 1.0, cfg[8], FREE, d0, d1, reuse)
+        return 0, cfg[8]
     if tau_steps > 0.0 and code != PAPER:
         # Switching on the delayed state: locate the instants in the stored history.
-        bounds = work[5]
+        bounds = work[0]
         nb_ = 0
         bounds[nb_] = 0.0
         nb_ += 1
-        probes = work[6]
+        probes = work[1]
         probes[0] = 0.0
         n_probe = 1
         u_grid = math.floor(k + 1.0 - tau_steps)
@@ -353,8 +390,10 @@ def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0):
             if q > 0 and coeff != prev:
                 _record_event(car, cfg, X, hx, hd, st, k, kk, bs[q], coeff, FREE, d1, tmp)
             prev = coeff
-            _rk4(car, cfg, X, hx, hd, st, k, kk, bs[q], bs[q + 1], coeff, FREE, d0, d1, work)
-        return nb_ - 2
+            reuse = _take_d1(d1_coeff, coeff, d0, d1)
+            _rk4(car, cfg, X, hx, hd, st, k, kk, bs[q], bs[q + 1], coeff, FREE, d0, d1, reuse)
+            d1_coeff = coeff
+        return nb_ - 2, d1_coeff
     # Switching on the current state, with Filippov sliding. With a delay (model paper)
     # the delayed relative velocity has kinks tau after every past switching instant:
     # the step is also split there (the instants are logged in st[EVENTS:]).
@@ -379,7 +418,9 @@ def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0):
             coeff = cmax if st[1] * st[2] >= 0.0 else cmin
             for i in range(4):
                 X0[i] = X[i]
-            _rk4(car, cfg, X, hx, hd, st, k, kk, theta, th_end, coeff, FREE, d0, d1, work)
+            reuse = _take_d1(d1_coeff, coeff, d0, d1)
+            _rk4(car, cfg, X, hx, hd, st, k, kk, theta, th_end, coeff, FREE, d0, d1, reuse)
+            d1_coeff = coeff
             vr0 = X0[3] - X0[1]
             vr1 = X[3] - X[1]
             # A crossing: the end is off the expected side and the sign really changed.
@@ -403,9 +444,11 @@ def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0):
             th_c = theta + sig * (th_end - theta)
             for i in range(4):
                 X[i] = X0[i]
-            _rk4(car, cfg, X, hx, hd, st, k, kk, theta, th_c, coeff, FREE, d0, d1, work)
+            # d0 is still the derivative at X0 and theta.
+            _rk4(car, cfg, X, hx, hd, st, k, kk, theta, th_c, coeff, FREE, d0, d1, True)
             theta = th_c
             events += 1
+            d1_coeff = np.nan
             if surface == SLIDE_BODY:
                 st[4] = max(st[4], X[2])
             # Which way do the two sides' vector fields point at the crossing?
@@ -437,8 +480,9 @@ def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0):
             _record_event(car, cfg, X, hx, hd, st, k, kk, theta,
                           cmax if st[1] * st[2] >= 0.0 else cmin, int(st[0]), d1, tmp)
         else:
-            _rk4(car, cfg, X, hx, hd, st, k, kk, theta, th_end, 0.0, mode, d0, d1, work)
+            _rk4(car, cfg, X, hx, hd, st, k, kk, theta, th_end, 0.0, mode, d0, d1, False)
             theta = th_end
+            d1_coeff = np.nan
             xin, vin = _road(cfg, kk, theta)
             if tau_steps > 0.0:
                 v1d, v2d = _delayed_vel(hx, hd, st, k, theta, tau_steps, h)
@@ -465,7 +509,7 @@ def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0):
             else:
                 X[1] = X[3]
                 st[1] = _sign(X[3])
-    return events
+    return events, d1_coeff
 
 
 @nb.njit(cache=True)
@@ -518,8 +562,9 @@ def run_one(car, cfg, init_re, init_im, p_max, p_min, measure_periods, fixed, se
     st[LOOK] = 0
     d0 = np.zeros(4)
     d1 = np.zeros(4)
-    work = np.zeros((8, 8))
+    work = np.zeros((3, 8))
     X0 = np.zeros(4)
+    d1_coeff = np.nan
     Xp = X.copy()
     measure_from = p_max - measure_periods if fixed else -1
     prev_window = -1.0
@@ -554,7 +599,7 @@ def run_one(car, cfg, init_re, init_im, p_max, p_min, measure_periods, fixed, se
                     slide_steps += 1
             v2_before = X[3]
             x2_before = X[2]
-            ev = step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0)
+            ev, d1_coeff = step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0, d1_coeff)
             if measuring:
                 events += ev
                 x2max = max(x2max, X[2])
@@ -630,11 +675,12 @@ def advance(car, cfg, X, hx, hd, k, st, n_steps):
     L = hx.shape[0]
     d0 = np.zeros(4)
     d1 = np.zeros(4)
-    work = np.zeros((8, 8))
+    work = np.zeros((3, 8))
     X0 = np.zeros(4)
+    d1_coeff = np.nan
     for _ in range(n_steps):
         kk = (k - L) % M
-        step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0)
+        _, d1_coeff = step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0, d1_coeff)
         k += 1
         slot = k % L
         for i in range(4):
