@@ -35,8 +35,9 @@ _acc = nb.njit(cache=True)(quarter_car.accelerations)
 PAPER, FORCE, COEFFICIENT, PASSIVE = 0, 1, 2, 3
 FREE, SLIDE_BODY, SLIDE_STROKE = 0, 1, 2
 #: Layout of a trajectory's bookkeeping array st: [mode, side of x2', side of x2' - x1',
-#: sliding entries, largest x2 at a located x2' = 0 crossing, head, tail, unused,
-#: then a ring of past switching instants (in steps) from EVENTS on.
+#: sliding entries, largest x2 at a located x2' = 0 crossing, head, tail, look-back
+#: start, then a ring of past switching instants (in steps) from EVENTS on; its length
+#: is EVENTS + EVENT_FIELDS * EVENT_RING.
 HEAD, TAIL, LOOK, EVENTS = 5, 6, 7, 8
 #: cfg row: [model code, c_min, c_max, tau / h, h, w, b, M, passive c, L, then
 #: cos and sin of the excitation phase at the 2 M + 1 half-step points of a period].
@@ -44,6 +45,7 @@ TABLE = 10
 #: Each past switching instant: (time in steps, v1, v2, a1 before, a2 before, a1 after,
 #: a2 after): the history's velocity has a kink there, which interpolation must respect.
 EVENT_FIELDS = 7
+#: Switching instants kept (a compile-time constant: the ring index is a cheap modulo).
 EVENT_RING = 256
 
 
@@ -89,10 +91,10 @@ def _delayed_vel(hx, hd, st, k, theta, tau_steps, h):
     u = k + theta - tau_steps
     j = int(math.floor(u))
     a = j % L
-    c = (j + 1) % L
+    c = a + 1 if a + 1 < L else 0
     t0, v10, v20, a10, a20 = float(j), hx[a, 1], hx[a, 3], hd[a, 1], hd[a, 3]
     t1, v11, v21, a11, a21 = float(j + 1), hx[c, 1], hx[c, 3], hd[c, 1], hd[c, 3]
-    ring = (st.shape[0] - EVENTS) // EVENT_FIELDS
+    ring = EVENT_RING
     p = int(st[LOOK])
     tail = int(st[TAIL])
     if tail - p > ring:
@@ -122,7 +124,7 @@ def _record_event(car, cfg, X, hx, hd, st, k, kk, theta, coeff, mode, d_left, tm
     """Log a switching instant with the one-sided derivatives (for later interpolation)."""
     if cfg[3] <= 0.0:
         return
-    ring = (st.shape[0] - EVENTS) // EVENT_FIELDS
+    ring = EVENT_RING
     _rhs(car, cfg, X, hx, hd, st, k, kk, theta, coeff, mode, tmp)
     tail = int(st[TAIL])
     base = EVENTS + EVENT_FIELDS * (tail % ring)
@@ -338,7 +340,7 @@ def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0, d1_coeff):
     if kk == 0:
         # The road table's last point (2 pi) is not bit-equal to its first (0).
         d1_coeff = np.nan
-    ring = (st.shape[0] - EVENTS) // EVENT_FIELDS
+    ring = EVENT_RING
     look = int(st[LOOK])
     tail = int(st[TAIL])
     while look < tail and st[EVENTS + EVENT_FIELDS * (look % ring)] <= k - tau_steps - 2.0:
@@ -551,7 +553,8 @@ def run_one(car, cfg, init_re, init_im, p_max, p_min, measure_periods, fixed, se
     L = hx.shape[0]
     _init_history(cfg, init_re, init_im, hx, hd, L)
     k = L
-    X = hx[k % L].copy()
+    slot = k % L
+    X = hx[slot].copy()
     st[0] = FREE
     st[1] = _sign(X[3])
     st[2] = _sign(X[3] - X[1])
@@ -606,7 +609,7 @@ def run_one(car, cfg, init_re, init_im, p_max, p_min, measure_periods, fixed, se
                 if v2_before > 0.0 and X[3] <= 0.0:
                     x2max = max(x2max, _hermite_max(x2_before, v2_before, X[2], X[3], h))
             k += 1
-            slot = k % L
+            slot = slot + 1 if slot + 1 < L else 0
             for i in range(4):
                 hx[slot, i] = X[i]
                 hd[slot, i] = d1[i]
