@@ -2,12 +2,13 @@
 
 import math
 
+import numba
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
 from skyhook_analysis.averaging import solve_steady_state
-from skyhook_analysis.dde import DdeOptions, floquet_multipliers, simulate_dde_batch
+from skyhook_analysis.dde import _lanes, DdeOptions, floquet_multipliers, simulate_dde_batch
 from skyhook_analysis.models import DamperLaw
 from skyhook_controller.laws import skyhook_on_off_coefficient
 from skyhook_plant.quarter_car import (ParameterError, QuarterCarParams, accelerations,
@@ -78,6 +79,49 @@ def test_transmissibility_does_not_depend_on_road_amplitude():
     large = simulate_dde_batch(PAPER, law, freqs, 2.0**-2, opts)  # exact scaling in binary
     np.testing.assert_allclose(small.transmissibility_max_raw, large.transmissibility_max_raw, rtol=1e-9)
     np.testing.assert_allclose(small.transmissibility_h1_raw, large.transmissibility_h1_raw, rtol=1e-9)
+
+
+_EXACT_FIELDS = ('periods_run', 'period_residual', 'transmissibility_max_raw',
+                 'transmissibility_h1_raw', 'stroke_h1_raw_m', 'phase_h1_rad',
+                 'sliding_fraction', 'switches_per_period', 'final_state')
+
+
+@pytest.mark.parametrize('model', ['paper', 'force'])
+def test_a_batch_gives_each_frequency_exactly_what_it_gives_alone(model):
+    # The frequencies run in parallel lanes, each with its own buffers.
+    freqs = np.array([20.0, 0.7, 9.5, 3.0, 17.0, 12.0])
+    law = DamperLaw(model, 0.01)
+    opts = DdeOptions(duration_s=6.0, measure_s=2.0)
+    batch = simulate_dde_batch(PAPER, law, freqs, 0.01, opts)
+    for i, f in enumerate(freqs):
+        alone = simulate_dde_batch(PAPER, law, [f], 0.01, opts)
+        for name in _EXACT_FIELDS:
+            assert np.array_equal(getattr(batch, name)[i], getattr(alone, name)[0]), (f, name)
+
+
+def test_the_thread_count_does_not_change_the_results():
+    freqs = np.linspace(1.0, 19.0, 7)
+    law = DamperLaw('paper', 0.01)
+    opts = DdeOptions(duration_s=4.0, measure_s=1.0)
+    threads = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = simulate_dde_batch(PAPER, law, freqs, 0.01, opts)
+    finally:
+        numba.set_num_threads(threads)
+    many = simulate_dde_batch(PAPER, law, freqs, 0.01, opts)
+    for name in _EXACT_FIELDS:
+        assert np.array_equal(getattr(one, name), getattr(many, name)), name
+
+
+def test_lanes_take_every_run_once_and_balance_the_estimated_work():
+    cost = np.array([5.0, 1.0, 3.0, 3.0, 2.0, 2.0, 8.0, 1.0])
+    order, starts = _lanes(cost, 3)
+    assert sorted(order) == list(range(cost.size))
+    assert starts[0] == 0 and starts[-1] == cost.size and np.all(np.diff(starts) >= 0)
+    loads = [cost[order[starts[t]:starts[t + 1]]].sum() for t in range(3)]
+    assert max(loads) - min(loads) <= cost.max() - cost.min()
+    assert _lanes(cost[:2], 4)[1].size == 3  # no more lanes than runs
 
 
 def _reference_undelayed(freq_hz, b, t_end):

@@ -662,13 +662,19 @@ def run_one(car, cfg, init_re, init_im, p_max, p_min, measure_periods, fixed, se
 
 @nb.njit(cache=True, parallel=True)
 def run_batch(car, cfgs, init_re, init_im, p_max, p_min, measure_periods, fixed, settle_tol,
-              window, hxs, hds, sts, outs):
-    """run_one over the rows of cfgs (one frequency each), in parallel."""
-    n = cfgs.shape[0]
-    for i in nb.prange(n):
-        L = int(cfgs[i, 9])
-        run_one(car, cfgs[i], init_re[i], init_im[i], p_max[i], p_min[i], measure_periods[i],
-                fixed, settle_tol, window, hxs[i, :L], hds[i, :L], sts[i], outs[i])
+              window, order, starts, hxs, hds, sts, outs):
+    """run_one over the rows of cfgs (one frequency each), in lanes run in parallel.
+
+    Lane t runs rows order[starts[t]:starts[t + 1]] one after the other: one lane per
+    thread, so the caller balances the work (a prange over the rows would give each
+    thread a contiguous block of them). Each row has its own buffers.
+    """
+    for t in nb.prange(starts.size - 1):
+        for j in range(starts[t], starts[t + 1]):
+            i = order[j]
+            L = int(cfgs[i, 9])
+            run_one(car, cfgs[i], init_re[i], init_im[i], p_max[i], p_min[i], measure_periods[i],
+                    fixed, settle_tol, window, hxs[i, :L], hds[i, :L], sts[i], outs[i])
 
 
 @nb.njit(cache=True)

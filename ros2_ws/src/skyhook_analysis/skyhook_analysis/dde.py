@@ -29,6 +29,7 @@ import time
 from collections import namedtuple
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from skyhook_plant.quarter_car import (ParameterError, QuarterCarParams, passive_frequency_response,
@@ -41,6 +42,9 @@ from skyhook_analysis.models import (MODEL_CODES, DamperLaw, validate_frequencie
 _Car = namedtuple('_Car', 'm1 m2 k1 k2 c1')
 
 PROTOCOLS = ('paper', 'steady')
+#: A period's switchings and delayed kinks cost about as much as this many more steps
+#: (for balancing the threads' work only).
+_PERIOD_OVERHEAD_STEPS = 16
 INITIAL_CONDITIONS = ('rest', 'passive')
 
 
@@ -196,6 +200,23 @@ def _configs(params, law, freqs, b, options):
     return cfg, steps, h, ring
 
 
+def _lanes(cost, n_lanes):
+    """Deal runs of estimated cost to n_lanes lanes: longest first, to the least loaded.
+
+    Returns (order, starts): lane t runs order[starts[t]:starts[t + 1]].
+    """
+    n_lanes = max(1, min(int(n_lanes), cost.size))
+    load = np.zeros(n_lanes)
+    lane = np.empty(cost.size, dtype=np.int64)
+    for i in np.argsort(-cost, kind='stable'):
+        t = int(np.argmin(load))
+        lane[i] = t
+        load[t] += cost[i]
+    order = np.argsort(lane, kind='stable')
+    starts = np.searchsorted(lane[order], np.arange(n_lanes + 1)).astype(np.int64)
+    return order.astype(np.int64), starts
+
+
 def _initial_phasors(params, freqs, b, initial):
     n = freqs.size
     re = np.zeros((n, 4))
@@ -251,16 +272,11 @@ def simulate_dde_batch(params: QuarterCarParams, law: DamperLaw, freqs_hz,
     hds = np.zeros((n, lmax, 4))
     sts = np.zeros((n, kernel.EVENTS + kernel.EVENT_FIELDS * kernel.EVENT_RING))
     outs = np.zeros((n, 13))
-    # Longest runs first, interleaved, so the parallel loop stays balanced.
-    order = np.argsort(-(p_max * steps))
+    order, starts = _lanes(p_max * (steps + _PERIOD_OVERHEAD_STEPS), numba.get_num_threads())
     start = time.perf_counter()
-    kernel.run_batch(car_tuple(params), cfg[order], re[order], im[order], p_max[order],
-                     p_min[order], measure[order], fixed, options.settle_tol,
-                     options.settle_window, hxs, hds, sts, outs)
+    kernel.run_batch(car_tuple(params), cfg, re, im, p_max, p_min, measure, fixed,
+                     options.settle_tol, options.settle_window, order, starts, hxs, hds, sts, outs)
     wall = time.perf_counter() - start
-    inv = np.empty(n, dtype=int)
-    inv[order] = np.arange(n)
-    outs, hxs, hds, sts = outs[inv], hxs[inv], hds[inv], sts[inv]
     residual = outs[:, 3]
     diverged = outs[:, 12] > 0.5
     periodic = (residual < options.settle_tol if fixed else outs[:, 1] > 0.5) & ~diverged
