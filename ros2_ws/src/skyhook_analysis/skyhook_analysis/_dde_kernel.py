@@ -32,6 +32,12 @@ from skyhook_plant import quarter_car
 
 _acc = nb.njit(cache=True)(quarter_car.accelerations)
 
+#: The step's functions are compiled without the runtime's reference counting of arrays
+#: (numba's `_nrt` flag): they allocate nothing and keep no array past their return (the
+#: callers own every array), and the atomic count updates on their array arguments, at
+#: each call and each inlined helper, took about half of a step's time.
+_step_jit = nb.njit(cache=True, _nrt=False)
+
 PAPER, FORCE, COEFFICIENT, PASSIVE = 0, 1, 2, 3
 FREE, SLIDE_BODY, SLIDE_STROKE = 0, 1, 2
 #: Layout of a trajectory's bookkeeping array st: [mode, side of x2', side of x2' - x1',
@@ -119,7 +125,7 @@ def _delayed_vel(hx, hd, st, k, theta, tau_steps, h):
     return v1, v2
 
 
-@nb.njit(cache=True)
+@_step_jit
 def _record_event(car, cfg, X, hx, hd, st, k, kk, theta, coeff, mode, d_left, tmp):
     """Log a switching instant with the one-sided derivatives (for later interpolation)."""
     if cfg[3] <= 0.0:
@@ -205,7 +211,7 @@ def _rhs(car, cfg, X, hx, hd, st, k, kk, theta, coeff, mode, out):
                                             coeff, mode)
 
 
-@nb.njit(cache=True)
+@_step_jit
 def _rk4(car, cfg, X, hx, hd, st, k, kk, th0, th1, coeff, mode, d0, d1, have_d0):
     """RK4 from step fraction th0 to th1 in place on X; d0, d1 get the end derivatives.
 
@@ -249,13 +255,13 @@ def _sign(x):
     return 1.0 if x >= 0.0 else -1.0
 
 
-@nb.njit(cache=True)
+@_step_jit
 def _delayed_switch_value(hx, hd, st, k, theta, tau_steps, h, which):
     v1, v2 = _delayed_vel(hx, hd, st, k, theta, tau_steps, h)
     return v2 if which == 0 else v2 - v1
 
 
-@nb.njit(cache=True)
+@_step_jit
 def _root_delayed(hx, hd, st, k, lo, hi, flo, fhi, tau_steps, h, which):
     """Zero of the delayed switching variable in (lo, hi) (Illinois regula falsi)."""
     side = 0
@@ -324,7 +330,7 @@ def _take_d1(d1_coeff, coeff, d0, d1):
     return True
 
 
-@nb.njit(cache=True)
+@_step_jit
 def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0, d1_coeff):
     """Advance X over one step [k h, (k+1) h]; st: see EVENTS above.
 
