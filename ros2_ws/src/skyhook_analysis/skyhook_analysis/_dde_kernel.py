@@ -337,8 +337,8 @@ def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0, d1_coeff):
     Stores nothing; the caller writes X and d1 (derivative at the new grid point) into
     the ring buffers. d1_coeff: the damper coefficient d1 was evaluated with at X, the
     end of the previous step, or NaN if it must not be reused (X changed since, or
-    sliding); the first RK4 stage reuses d1 when the coefficient is the same. Returns
-    (number of switching events in the step, the same for this step's end).
+    sliding); the first RK4 stage reuses d1 when the coefficient is the same. work: (5, 8)
+    scratch. Returns (number of switching events in the step, the same for this step's end).
     """
     code, cmin, cmax, tau_steps, h = int(cfg[0]), cfg[1], cfg[2], cfg[3], cfg[4]
     events = 0
@@ -372,10 +372,18 @@ def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0, d1_coeff):
             n_probe += 1
         probes[n_probe] = 1.0
         n_probe += 1
+        # Both switching variables at every probe, from one interpolation per probe.
+        body = work[3]
+        stroke = work[4]
+        for q in range(n_probe):
+            v1d, v2d = _delayed_vel(hx, hd, st, k, probes[q], tau_steps, h)
+            body[q] = v2d
+            stroke[q] = v2d - v1d
         for which in range(2):
+            vals = body if which == 0 else stroke
             for q in range(n_probe - 1):
-                fa = _delayed_switch_value(hx, hd, st, k, probes[q], tau_steps, h, which)
-                fb = _delayed_switch_value(hx, hd, st, k, probes[q + 1], tau_steps, h, which)
+                fa = vals[q]
+                fb = vals[q + 1]
                 if (fa >= 0.0) != (fb >= 0.0):
                     bounds[nb_] = _root_delayed(hx, hd, st, k, probes[q], probes[q + 1], fa, fb,
                                                 tau_steps, h, which)
@@ -571,7 +579,7 @@ def run_one(car, cfg, init_re, init_im, p_max, p_min, measure_periods, fixed, se
     st[LOOK] = 0
     d0 = np.zeros(4)
     d1 = np.zeros(4)
-    work = np.zeros((3, 8))
+    work = np.zeros((5, 8))
     X0 = np.zeros(4)
     d1_coeff = np.nan
     Xp = X.copy()
@@ -690,7 +698,7 @@ def advance(car, cfg, X, hx, hd, k, st, n_steps):
     L = hx.shape[0]
     d0 = np.zeros(4)
     d1 = np.zeros(4)
-    work = np.zeros((3, 8))
+    work = np.zeros((5, 8))
     X0 = np.zeros(4)
     d1_coeff = np.nan
     for _ in range(n_steps):
