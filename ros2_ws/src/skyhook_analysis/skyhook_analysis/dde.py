@@ -6,6 +6,10 @@ out, one trajectory per frequency, in parallel), with a fixed-step method of ste
 h = T / M per frequency, RK4, delayed values by cubic Hermite interpolation of the stored
 solution, switching instants located and Filippov sliding treated (see _dde_kernel).
 
+The frequencies are dealt to numba's threads (NUMBA_NUM_THREADS, default one per core;
+numba.set_num_threads lowers it at run time); each frequency's result is the same,
+bit for bit, whatever the thread count and whatever else is in the batch.
+
 Two protocols:
 - ``paper``: run duration_s (300 s), measure over the last measure_s (100 s), as the
   paper did with dde23. The period-map residual over the last period says whether the
