@@ -32,11 +32,18 @@ from skyhook_plant import quarter_car
 
 _acc = nb.njit(cache=True)(quarter_car.accelerations)
 
+#: The step's functions are compiled without the runtime's reference counting of arrays
+#: (numba's `_nrt` flag): they allocate nothing and keep no array past their return (the
+#: callers own every array), and the atomic count updates on their array arguments, at
+#: each call and each inlined helper, took about half of a step's time.
+_step_jit = nb.njit(cache=True, _nrt=False)
+
 PAPER, FORCE, COEFFICIENT, PASSIVE = 0, 1, 2, 3
 FREE, SLIDE_BODY, SLIDE_STROKE = 0, 1, 2
 #: Layout of a trajectory's bookkeeping array st: [mode, side of x2', side of x2' - x1',
-#: sliding entries, largest x2 at a located x2' = 0 crossing, head, tail, unused,
-#: then a ring of past switching instants (in steps) from EVENTS on.
+#: sliding entries, largest x2 at a located x2' = 0 crossing, head, tail, look-back
+#: start, then a ring of past switching instants (in steps) from EVENTS on; its length
+#: is EVENTS + EVENT_FIELDS * EVENT_RING.
 HEAD, TAIL, LOOK, EVENTS = 5, 6, 7, 8
 #: cfg row: [model code, c_min, c_max, tau / h, h, w, b, M, passive c, L, then
 #: cos and sin of the excitation phase at the 2 M + 1 half-step points of a period].
@@ -44,6 +51,7 @@ TABLE = 10
 #: Each past switching instant: (time in steps, v1, v2, a1 before, a2 before, a1 after,
 #: a2 after): the history's velocity has a kink there, which interpolation must respect.
 EVENT_FIELDS = 7
+#: Switching instants kept (a compile-time constant: the ring index is a cheap modulo).
 EVENT_RING = 256
 
 
@@ -89,10 +97,10 @@ def _delayed_vel(hx, hd, st, k, theta, tau_steps, h):
     u = k + theta - tau_steps
     j = int(math.floor(u))
     a = j % L
-    c = (j + 1) % L
+    c = a + 1 if a + 1 < L else 0
     t0, v10, v20, a10, a20 = float(j), hx[a, 1], hx[a, 3], hd[a, 1], hd[a, 3]
     t1, v11, v21, a11, a21 = float(j + 1), hx[c, 1], hx[c, 3], hd[c, 1], hd[c, 3]
-    ring = (st.shape[0] - EVENTS) // EVENT_FIELDS
+    ring = EVENT_RING
     p = int(st[LOOK])
     tail = int(st[TAIL])
     if tail - p > ring:
@@ -117,12 +125,12 @@ def _delayed_vel(hx, hd, st, k, theta, tau_steps, h):
     return v1, v2
 
 
-@nb.njit(cache=True)
+@_step_jit
 def _record_event(car, cfg, X, hx, hd, st, k, kk, theta, coeff, mode, d_left, tmp):
     """Log a switching instant with the one-sided derivatives (for later interpolation)."""
     if cfg[3] <= 0.0:
         return
-    ring = (st.shape[0] - EVENTS) // EVENT_FIELDS
+    ring = EVENT_RING
     _rhs(car, cfg, X, hx, hd, st, k, kk, theta, coeff, mode, tmp)
     tail = int(st[TAIL])
     base = EVENTS + EVENT_FIELDS * (tail % ring)
@@ -163,63 +171,83 @@ def _sliding_force(car, x1, v1, x2, v2, xin, vin, fa, fb, mode):
 
 
 @nb.njit(cache=True, inline='always')
-def _rhs(car, cfg, X, hx, hd, st, k, kk, theta, coeff, mode, out):
-    """Derivative of X = (x1, v1, x2, v2) at time (k + theta) h; returns the force."""
-    code, cmin, cmax, tau_steps, h, w, b, M = (int(cfg[0]), cfg[1], cfg[2], cfg[3], cfg[4],
-                                               cfg[5], cfg[6], int(cfg[7]))
-    x1, v1, x2, v2 = X[0], X[1], X[2], X[3]
+def _inputs(cfg, hx, hd, st, k, kk, theta):
+    """Road (x_in, v_in) and delayed relative velocity at time (k + theta) h.
+
+    The parts of the right-hand side that depend on the time only: RK4 stages at one
+    time share them.
+    """
     xin, vin = _road(cfg, kk, theta)
+    vrd = 0.0
+    if int(cfg[0]) != PASSIVE and cfg[3] > 0.0:
+        v1d, v2d = _delayed_vel(hx, hd, st, k, theta, cfg[3], cfg[4])
+        vrd = v2d - v1d
+    return xin, vin, vrd
+
+
+@nb.njit(cache=True, inline='always')
+def _deriv(car, cfg, x1, v1, x2, v2, xin, vin, vrd, coeff, mode):
+    """Derivative of (x1, v1, x2, v2) given the time's inputs (see _inputs)."""
+    code, cmin, cmax, tau_steps = int(cfg[0]), cfg[1], cfg[2], cfg[3]
     vr = v2 - v1
     if code == PASSIVE:
         force = coeff * vr
     else:
-        if tau_steps > 0.0:
-            v1d, v2d = _delayed_vel(hx, hd, st, k, theta, tau_steps, h)
-            vrd = v2d - v1d
-        else:
+        if not tau_steps > 0.0:
             vrd = vr
         if mode == FREE:
             force = coeff * (vr if code == COEFFICIENT else vrd)
         else:
             force, _ = _sliding_force(car, x1, v1, x2, v2, xin, vin, cmax * vrd, cmin * vrd, mode)
     a1, a2 = _acc(car, x1, v1, x2, v2, xin, vin, force)
-    out[0] = v1
-    out[1] = a1
-    out[2] = v2
-    out[3] = a2
-    return force
+    return v1, a1, v2, a2
 
 
-@nb.njit(cache=True)
-def _rk4(car, cfg, X, hx, hd, st, k, kk, th0, th1, coeff, mode, d0, d1, work):
-    """RK4 from step fraction th0 to th1 in place on X; d0, d1 get the end derivatives."""
+@nb.njit(cache=True, inline='always')
+def _rhs(car, cfg, X, hx, hd, st, k, kk, theta, coeff, mode, out):
+    """Derivative of X = (x1, v1, x2, v2) at time (k + theta) h, into out."""
+    xin, vin, vrd = _inputs(cfg, hx, hd, st, k, kk, theta)
+    out[0], out[1], out[2], out[3] = _deriv(car, cfg, X[0], X[1], X[2], X[3], xin, vin, vrd,
+                                            coeff, mode)
+
+
+@_step_jit
+def _rk4(car, cfg, X, hx, hd, st, k, kk, th0, th1, coeff, mode, d0, d1, have_d0):
+    """RK4 from step fraction th0 to th1 in place on X; d0, d1 get the end derivatives.
+
+    have_d0: d0 already holds the derivative at th0 (the previous sub-step's end
+    derivative, same state, time and damper: first same as last), so it is not evaluated
+    again. The time's inputs are evaluated once per stage time: k2 and k3 share the
+    midpoint's, k4 and the end derivative th1's.
+    """
     h = cfg[4]
     dt = (th1 - th0) * h
+    x1, v1, x2, v2 = X[0], X[1], X[2], X[3]
+    if have_d0:
+        p1, p2, p3, p4 = d0[0], d0[1], d0[2], d0[3]
+    else:
+        xin, vin, vrd = _inputs(cfg, hx, hd, st, k, kk, th0)
+        p1, p2, p3, p4 = _deriv(car, cfg, x1, v1, x2, v2, xin, vin, vrd, coeff, mode)
+        d0[0], d0[1], d0[2], d0[3] = p1, p2, p3, p4
     if dt <= 0.0:
-        _rhs(car, cfg, X, hx, hd, st, k, kk, th0, coeff, mode, d0)
         for i in range(4):
             d1[i] = d0[i]
         return
-    k1 = work[0]
-    k2 = work[1]
-    k3 = work[2]
-    k4 = work[3]
-    y = work[4]
     thm = 0.5 * (th0 + th1)
-    _rhs(car, cfg, X, hx, hd, st, k, kk, th0, coeff, mode, k1)
-    for i in range(4):
-        y[i] = X[i] + 0.5 * dt * k1[i]
-    _rhs(car, cfg, y, hx, hd, st, k, kk, thm, coeff, mode, k2)
-    for i in range(4):
-        y[i] = X[i] + 0.5 * dt * k2[i]
-    _rhs(car, cfg, y, hx, hd, st, k, kk, thm, coeff, mode, k3)
-    for i in range(4):
-        y[i] = X[i] + dt * k3[i]
-    _rhs(car, cfg, y, hx, hd, st, k, kk, th1, coeff, mode, k4)
-    for i in range(4):
-        d0[i] = k1[i]
-        X[i] = X[i] + dt / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
-    _rhs(car, cfg, X, hx, hd, st, k, kk, th1, coeff, mode, d1)
+    xin, vin, vrd = _inputs(cfg, hx, hd, st, k, kk, thm)
+    q1, q2, q3, q4 = _deriv(car, cfg, x1 + 0.5 * dt * p1, v1 + 0.5 * dt * p2,
+                            x2 + 0.5 * dt * p3, v2 + 0.5 * dt * p4, xin, vin, vrd, coeff, mode)
+    r1, r2, r3, r4 = _deriv(car, cfg, x1 + 0.5 * dt * q1, v1 + 0.5 * dt * q2,
+                            x2 + 0.5 * dt * q3, v2 + 0.5 * dt * q4, xin, vin, vrd, coeff, mode)
+    xin, vin, vrd = _inputs(cfg, hx, hd, st, k, kk, th1)
+    s1, s2, s3, s4 = _deriv(car, cfg, x1 + dt * r1, v1 + dt * r2, x2 + dt * r3, v2 + dt * r4,
+                            xin, vin, vrd, coeff, mode)
+    x1 = x1 + dt / 6.0 * (p1 + 2.0 * (q1 + r1) + s1)
+    v1 = v1 + dt / 6.0 * (p2 + 2.0 * (q2 + r2) + s2)
+    x2 = x2 + dt / 6.0 * (p3 + 2.0 * (q3 + r3) + s3)
+    v2 = v2 + dt / 6.0 * (p4 + 2.0 * (q4 + r4) + s4)
+    X[0], X[1], X[2], X[3] = x1, v1, x2, v2
+    d1[0], d1[1], d1[2], d1[3] = _deriv(car, cfg, x1, v1, x2, v2, xin, vin, vrd, coeff, mode)
 
 
 @nb.njit(cache=True)
@@ -227,13 +255,13 @@ def _sign(x):
     return 1.0 if x >= 0.0 else -1.0
 
 
-@nb.njit(cache=True)
+@_step_jit
 def _delayed_switch_value(hx, hd, st, k, theta, tau_steps, h, which):
     v1, v2 = _delayed_vel(hx, hd, st, k, theta, tau_steps, h)
     return v2 if which == 0 else v2 - v1
 
 
-@nb.njit(cache=True)
+@_step_jit
 def _root_delayed(hx, hd, st, k, lo, hi, flo, fhi, tau_steps, h, which):
     """Zero of the delayed switching variable in (lo, hi) (Illinois regula falsi)."""
     side = 0
@@ -292,32 +320,49 @@ def _root_hermite(y0, d0, y1, d1, hs):
     return best
 
 
-@nb.njit(cache=True)
-def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0):
+@nb.njit(cache=True, inline='always')
+def _take_d1(d1_coeff, coeff, d0, d1):
+    """Whether d1 (end of the last sub-step) is the next sub-step's first stage; copies it to d0."""
+    if d1_coeff != coeff:
+        return False
+    for i in range(4):
+        d0[i] = d1[i]
+    return True
+
+
+@_step_jit
+def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0, d1_coeff):
     """Advance X over one step [k h, (k+1) h]; st: see EVENTS above.
 
     Stores nothing; the caller writes X and d1 (derivative at the new grid point) into
-    the ring buffers. Returns the number of switching events in the step.
+    the ring buffers. d1_coeff: the damper coefficient d1 was evaluated with at X, the
+    end of the previous step, or NaN if it must not be reused (X changed since, or
+    sliding); the first RK4 stage reuses d1 when the coefficient is the same. work: (5, 8)
+    scratch. Returns (number of switching events in the step, the same for this step's end).
     """
     code, cmin, cmax, tau_steps, h = int(cfg[0]), cfg[1], cfg[2], cfg[3], cfg[4]
     events = 0
-    tmp = work[7]
-    ring = (st.shape[0] - EVENTS) // EVENT_FIELDS
+    tmp = work[2]
+    if kk == 0:
+        # The road table's last point (2 pi) is not bit-equal to its first (0).
+        d1_coeff = np.nan
+    ring = EVENT_RING
     look = int(st[LOOK])
     tail = int(st[TAIL])
     while look < tail and st[EVENTS + EVENT_FIELDS * (look % ring)] <= k - tau_steps - 2.0:
         look += 1
     st[LOOK] = look
     if code == PASSIVE:
-        _rk4(car, cfg, X, hx, hd, st, k, kk, 0.0, 1.0, cfg[8], FREE, d0, d1, work)
-        return 0
+        reuse = _take_d1(d1_coeff, cfg[8], d0, d1)
+        _rk4(car, cfg, X, hx, hd, st, k, kk, 0.0, 1.0, cfg[8], FREE, d0, d1, reuse)
+        return 0, cfg[8]
     if tau_steps > 0.0 and code != PAPER:
         # Switching on the delayed state: locate the instants in the stored history.
-        bounds = work[5]
+        bounds = work[0]
         nb_ = 0
         bounds[nb_] = 0.0
         nb_ += 1
-        probes = work[6]
+        probes = work[1]
         probes[0] = 0.0
         n_probe = 1
         u_grid = math.floor(k + 1.0 - tau_steps)
@@ -327,10 +372,18 @@ def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0):
             n_probe += 1
         probes[n_probe] = 1.0
         n_probe += 1
+        # Both switching variables at every probe, from one interpolation per probe.
+        body = work[3]
+        stroke = work[4]
+        for q in range(n_probe):
+            v1d, v2d = _delayed_vel(hx, hd, st, k, probes[q], tau_steps, h)
+            body[q] = v2d
+            stroke[q] = v2d - v1d
         for which in range(2):
+            vals = body if which == 0 else stroke
             for q in range(n_probe - 1):
-                fa = _delayed_switch_value(hx, hd, st, k, probes[q], tau_steps, h, which)
-                fb = _delayed_switch_value(hx, hd, st, k, probes[q + 1], tau_steps, h, which)
+                fa = vals[q]
+                fb = vals[q + 1]
                 if (fa >= 0.0) != (fb >= 0.0):
                     bounds[nb_] = _root_delayed(hx, hd, st, k, probes[q], probes[q + 1], fa, fb,
                                                 tau_steps, h, which)
@@ -353,8 +406,10 @@ def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0):
             if q > 0 and coeff != prev:
                 _record_event(car, cfg, X, hx, hd, st, k, kk, bs[q], coeff, FREE, d1, tmp)
             prev = coeff
-            _rk4(car, cfg, X, hx, hd, st, k, kk, bs[q], bs[q + 1], coeff, FREE, d0, d1, work)
-        return nb_ - 2
+            reuse = _take_d1(d1_coeff, coeff, d0, d1)
+            _rk4(car, cfg, X, hx, hd, st, k, kk, bs[q], bs[q + 1], coeff, FREE, d0, d1, reuse)
+            d1_coeff = coeff
+        return nb_ - 2, d1_coeff
     # Switching on the current state, with Filippov sliding. With a delay (model paper)
     # the delayed relative velocity has kinks tau after every past switching instant:
     # the step is also split there (the instants are logged in st[EVENTS:]).
@@ -379,7 +434,9 @@ def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0):
             coeff = cmax if st[1] * st[2] >= 0.0 else cmin
             for i in range(4):
                 X0[i] = X[i]
-            _rk4(car, cfg, X, hx, hd, st, k, kk, theta, th_end, coeff, FREE, d0, d1, work)
+            reuse = _take_d1(d1_coeff, coeff, d0, d1)
+            _rk4(car, cfg, X, hx, hd, st, k, kk, theta, th_end, coeff, FREE, d0, d1, reuse)
+            d1_coeff = coeff
             vr0 = X0[3] - X0[1]
             vr1 = X[3] - X[1]
             # A crossing: the end is off the expected side and the sign really changed.
@@ -403,9 +460,11 @@ def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0):
             th_c = theta + sig * (th_end - theta)
             for i in range(4):
                 X[i] = X0[i]
-            _rk4(car, cfg, X, hx, hd, st, k, kk, theta, th_c, coeff, FREE, d0, d1, work)
+            # d0 is still the derivative at X0 and theta.
+            _rk4(car, cfg, X, hx, hd, st, k, kk, theta, th_c, coeff, FREE, d0, d1, True)
             theta = th_c
             events += 1
+            d1_coeff = np.nan
             if surface == SLIDE_BODY:
                 st[4] = max(st[4], X[2])
             # Which way do the two sides' vector fields point at the crossing?
@@ -437,8 +496,9 @@ def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0):
             _record_event(car, cfg, X, hx, hd, st, k, kk, theta,
                           cmax if st[1] * st[2] >= 0.0 else cmin, int(st[0]), d1, tmp)
         else:
-            _rk4(car, cfg, X, hx, hd, st, k, kk, theta, th_end, 0.0, mode, d0, d1, work)
+            _rk4(car, cfg, X, hx, hd, st, k, kk, theta, th_end, 0.0, mode, d0, d1, False)
             theta = th_end
+            d1_coeff = np.nan
             xin, vin = _road(cfg, kk, theta)
             if tau_steps > 0.0:
                 v1d, v2d = _delayed_vel(hx, hd, st, k, theta, tau_steps, h)
@@ -465,7 +525,7 @@ def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0):
             else:
                 X[1] = X[3]
                 st[1] = _sign(X[3])
-    return events
+    return events, d1_coeff
 
 
 @nb.njit(cache=True)
@@ -507,7 +567,8 @@ def run_one(car, cfg, init_re, init_im, p_max, p_min, measure_periods, fixed, se
     L = hx.shape[0]
     _init_history(cfg, init_re, init_im, hx, hd, L)
     k = L
-    X = hx[k % L].copy()
+    slot = k % L
+    X = hx[slot].copy()
     st[0] = FREE
     st[1] = _sign(X[3])
     st[2] = _sign(X[3] - X[1])
@@ -518,8 +579,9 @@ def run_one(car, cfg, init_re, init_im, p_max, p_min, measure_periods, fixed, se
     st[LOOK] = 0
     d0 = np.zeros(4)
     d1 = np.zeros(4)
-    work = np.zeros((8, 8))
+    work = np.zeros((5, 8))
     X0 = np.zeros(4)
+    d1_coeff = np.nan
     Xp = X.copy()
     measure_from = p_max - measure_periods if fixed else -1
     prev_window = -1.0
@@ -554,14 +616,14 @@ def run_one(car, cfg, init_re, init_im, p_max, p_min, measure_periods, fixed, se
                     slide_steps += 1
             v2_before = X[3]
             x2_before = X[2]
-            ev = step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0)
+            ev, d1_coeff = step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0, d1_coeff)
             if measuring:
                 events += ev
                 x2max = max(x2max, X[2])
                 if v2_before > 0.0 and X[3] <= 0.0:
                     x2max = max(x2max, _hermite_max(x2_before, v2_before, X[2], X[3], h))
             k += 1
-            slot = k % L
+            slot = slot + 1 if slot + 1 < L else 0
             for i in range(4):
                 hx[slot, i] = X[i]
                 hd[slot, i] = d1[i]
@@ -614,13 +676,19 @@ def run_one(car, cfg, init_re, init_im, p_max, p_min, measure_periods, fixed, se
 
 @nb.njit(cache=True, parallel=True)
 def run_batch(car, cfgs, init_re, init_im, p_max, p_min, measure_periods, fixed, settle_tol,
-              window, hxs, hds, sts, outs):
-    """run_one over the rows of cfgs (one frequency each), in parallel."""
-    n = cfgs.shape[0]
-    for i in nb.prange(n):
-        L = int(cfgs[i, 9])
-        run_one(car, cfgs[i], init_re[i], init_im[i], p_max[i], p_min[i], measure_periods[i],
-                fixed, settle_tol, window, hxs[i, :L], hds[i, :L], sts[i], outs[i])
+              window, order, starts, hxs, hds, sts, outs):
+    """run_one over the rows of cfgs (one frequency each), in lanes run in parallel.
+
+    Lane t runs rows order[starts[t]:starts[t + 1]] one after the other: one lane per
+    thread, so the caller balances the work (a prange over the rows would give each
+    thread a contiguous block of them). Each row has its own buffers.
+    """
+    for t in nb.prange(starts.size - 1):
+        for j in range(starts[t], starts[t + 1]):
+            i = order[j]
+            L = int(cfgs[i, 9])
+            run_one(car, cfgs[i], init_re[i], init_im[i], p_max[i], p_min[i], measure_periods[i],
+                    fixed, settle_tol, window, hxs[i, :L], hds[i, :L], sts[i], outs[i])
 
 
 @nb.njit(cache=True)
@@ -630,11 +698,12 @@ def advance(car, cfg, X, hx, hd, k, st, n_steps):
     L = hx.shape[0]
     d0 = np.zeros(4)
     d1 = np.zeros(4)
-    work = np.zeros((8, 8))
+    work = np.zeros((5, 8))
     X0 = np.zeros(4)
+    d1_coeff = np.nan
     for _ in range(n_steps):
         kk = (k - L) % M
-        step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0)
+        _, d1_coeff = step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0, d1_coeff)
         k += 1
         slot = k % L
         for i in range(4):
