@@ -10,7 +10,7 @@ progress. At the end it checks, and prints:
   sample at its end) is within the bound (default 32 MiB: a leak of one small object
   per control step, about 60 bytes, grows by 200 MiB in an hour of sim time, while what
   may grow legitimately stays below it: the recorder's chunk indexes, one per 256 KiB
-  chunk, a few MiB an hour, and the DDS histories, allocated as a lagging subscriber
+  chunk, about 8 MiB an hour, and the DDS histories, allocated as a lagging subscriber
   makes them fill, about 10 MiB per jump seen here);
 - nothing lost: every topic's message count in the bag equals what its publisher sent
   (plant summary, the road's and the controller's final counts), and the recorder saw
@@ -24,7 +24,7 @@ Writes OUT/rss.csv (the samples), OUT/logs/, OUT/plant_summary.json and the bag
 the rig itself failed (a node exited with an error, or the run exceeded --timeout-s).
 
 Usage (after scripts/setup.sh and source scripts/env.sh):
-    python scripts/soak.py                          # 3600 s of sim time (about 25-40 min here)
+    python scripts/soak.py                          # 3600 s of sim time (45 min on the shared machine here)
     python scripts/soak.py --sim-s 120 --sample-s 2 --out out/soak-short
 """
 
