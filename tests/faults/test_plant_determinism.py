@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.duration import Duration
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -48,20 +49,30 @@ def test_two_lockstep_runs_are_bit_identical(clean_run, tmp_path):
     assert np.array_equal(states, clean_run[0]) and np.array_equal(signals, clean_run[1])
 
 
+# A subscription holds at most 5,000 samples not yet taken (Fast DDS's default max_samples;
+# the keep-last depth of 100,000 does not raise it), the rest of a backlog stays with the
+# publisher until the subscriber takes. The flood and the road's 501-sample preview fit, so
+# the whole flood is in the plant before its first step.
+FLOOD = 4000
+
+
 def test_a_flood_of_bad_road_messages_is_rejected_and_changes_nothing(clean_run, tmp_path):
     def flood(probe):
         pub = probe.publisher(JointState, ROAD_PROFILE)
         assert probe.wait_for(lambda: pub.get_subscription_count() >= 1, 30.0), 'the plant subscribes to the road'
-        for i in range(10_000):
+        for i in range(FLOOD):
             msg = JointState(name=['road'], position=[float('nan')], velocity=[0.0])
             set_stamp(msg.header.stamp, i)
             pub.publish(msg)
-        # The flood is out: a second state subscriber lets the plant start stepping.
+        # publish() returns before the plant has the messages (a loaded machine once delivered
+        # 2,120 of 10,000 before the run was over): wait for the plant's acknowledgement.
+        assert pub.wait_for_all_acked(Duration(seconds=60.0)), 'the plant received the whole flood'
+        # The flood is in: a second state subscriber lets the plant start stepping.
         probe.node.create_subscription(JointState, PLANT_STATE, lambda _msg: None, 10)
     states, signals, messages = run_rig(tmp_path, 'flood', flood, state_subscribers=2)
     assert np.array_equal(states, clean_run[0]) and np.array_equal(signals, clean_run[1])
     _, values = last_status(messages[DIAGNOSTICS])
-    assert values['rejected /road/profile not_finite:position'] == '10000'
+    assert values['rejected /road/profile not_finite:position'] == str(FLOOD)
     assert values['road_spacing_changes'] == '0', 'no genuine road sample was pushed out by the flood'
 
 
