@@ -105,8 +105,8 @@ def test_the_replayed_bag_gives_the_same_table_as_the_live_run(paper_run, tmp_pa
     analysis = NodeProcess('skyhook_analysis', 'analysis_node', tmp_path / 'analysis.log',
                            {'report_dir': str(tmp_path), 'use_sim_time': True, 'parameter_timeout_s': 60.0})
     replay = NodeProcess('skyhook_analysis', 'replay', tmp_path / 'replay.log',
-                         {'bag': str(out / 'bag'), 'topics': replay_topics, 'rate': 0.0,
-                          'wait_for_subscribers_s': 30.0})
+                         {'bag': str(out / 'bag'), 'topics': replay_topics, 'rate': 4.0,
+                          'wait_for_subscribers_s': 30.0, 'reply_timeout_s': 60.0})
     assert replay.wait(120) == 0, replay.log_text()[-2000:]
     assert analysis.wait(180) == 0, analysis.log_text()[-2000:]
     replayed = json.loads((tmp_path / 'analysis.json').read_text())
