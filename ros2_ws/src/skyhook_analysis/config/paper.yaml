@@ -29,7 +29,7 @@ plant:
     damper_mode: force            # with the controller's relative_velocity: the paper's delay model
     passive_zeta: 0.15
     fallback_zeta: 0.15
-    command_timeout_s: 1.0
+    command_timeout_s: 5.0       # lockstep: only a controller that has gone should trigger the fail-safe, not a loaded machine
 controller:
   ros__parameters:
     use_sim_time: true

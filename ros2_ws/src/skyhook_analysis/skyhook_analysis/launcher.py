@@ -224,7 +224,8 @@ def _parse_override(text: str):
 def main(argv=None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(1, 100)))
+    # 100-149: clear of the tests' locked 10-99, the benchmarks' 150-199 and the soak's 215-232.
+    os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(100, 149)))
     try:
         return run(args)
     except (LaunchError, NodeProcessError) as err:
