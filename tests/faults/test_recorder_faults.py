@@ -59,9 +59,15 @@ def check_rig_carried_on(rig, codes, probed):
     summary = rig.summary()
     assert summary['end_reason'] == 'duration reached' and summary['steps'] == STEPS, summary
     assert summary['command_timeouts'] == 0 and summary['fallback_steps'] == 0, summary
-    for topic in (PLANT_STATE, DAMPER_COMMAND):
-        stamps = [stamp_to_ns(m.header.stamp) for m in probed[topic]]
-        assert stamps == list(range(0, (STEPS + 1) * PERIOD_NS, PERIOD_NS)), f'{topic}: a step missing'
+    states = [stamp_to_ns(m.header.stamp) for m in probed[PLANT_STATE]]
+    assert states == list(range(0, (STEPS + 1) * PERIOD_NS, PERIOD_NS)), f'{PLANT_STATE}: a step missing'
+    # The lockstep plant waited for the answer to every state (no timeout above). The probe's
+    # command subscription may match the controller a moment after the first answers went
+    # out (nothing waits for it), so from the probe: a gapless run to the last step.
+    commands = [stamp_to_ns(m.header.stamp) for m in probed[DAMPER_COMMAND]]
+    assert commands and commands[0] < 100 * PERIOD_NS, f'{DAMPER_COMMAND}: the probe saw no early answers'
+    assert commands == list(range(commands[0], (STEPS + 1) * PERIOD_NS, PERIOD_NS)), \
+        f'{DAMPER_COMMAND}: a step missing'
 
 
 def check_bag_is_a_prefix(bag, probed):
@@ -76,10 +82,13 @@ def check_bag_is_a_prefix(bag, probed):
         # what the recorder had written (SIGKILL) or received (SIGINT) when it went: not all of the run
         assert 500 <= counts[PLANT_STATE] < STEPS + 1, counts
         for topic in (PLANT_STATE, DAMPER_COMMAND):
-            recorded = np.array([[*msg.position, *msg.velocity, *msg.effort]
-                                 for msg in map(reader.decode, reader.messages([topic]))])
-            live = np.array([[*m.position, *m.velocity, *m.effort] for m in probed[topic][:len(recorded)]])
-            assert np.array_equal(recorded, live), f'{topic}: the bag holds what crossed the topic'
+            # Matched by stamp: the probe may have missed the very first commands (see above).
+            live = {stamp_to_ns(m.header.stamp): (*m.position, *m.velocity, *m.effort) for m in probed[topic]}
+            recorded = [(stamp_to_ns(msg.header.stamp), (*msg.position, *msg.velocity, *msg.effort))
+                        for msg in map(reader.decode, reader.messages([topic]))]
+            seen = [(stamp, values) for stamp, values in recorded if stamp in live]
+            assert len(seen) >= len(recorded) - 100, f'{topic}: the probe saw the recorded run'
+            assert all(live[stamp] == values for stamp, values in seen), f'{topic}: the bag holds what crossed the topic'
     return counts
 
 
