@@ -166,7 +166,10 @@ def main() -> int:
     if args.pong:
         _pong(args.pong)
         return 0
-    os.environ.setdefault('ROS_DOMAIN_ID', str(10 + os.getpid() % 90))
+    if 'ROS_DOMAIN_ID' not in os.environ:   # a domain of its own (a lock per id), held while it runs
+        from skyhook_analysis.node_processes import BENCHMARK_DOMAIN_IDS, claim_domain_id
+        domain_id, _lock = claim_domain_id(BENCHMARK_DOMAIN_IDS)
+        os.environ['ROS_DOMAIN_ID'] = str(domain_id)
     print(f'machine: {machine()}; load average before: {os.getloadavg()[0]:.2f}')
     plant_params = {}
     for item in args.plant:

@@ -25,7 +25,10 @@ import time
 from pathlib import Path
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-os.environ.setdefault('ROS_DOMAIN_ID', str(60 + os.getpid() % 30))
+if 'ROS_DOMAIN_ID' not in os.environ:       # a domain of its own (a lock per id), held while it runs
+    from skyhook_analysis.node_processes import BENCHMARK_DOMAIN_IDS, claim_domain_id
+    _DOMAIN_ID, _DOMAIN_LOCK = claim_domain_id(BENCHMARK_DOMAIN_IDS)
+    os.environ['ROS_DOMAIN_ID'] = str(_DOMAIN_ID)
 
 TOPICS_PER_STEP = 4   # /clock, /plant/state and two extra JointState topics
 

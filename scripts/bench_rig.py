@@ -86,7 +86,10 @@ def main() -> int:
     parser.add_argument('--repeats', type=int, default=3, help='interleaved loop/full-rig runs (default 3)')
     args = parser.parse_args()
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    os.environ.setdefault('ROS_DOMAIN_ID', str(150 + os.getpid() % 50))
+    if 'ROS_DOMAIN_ID' not in os.environ:   # a domain of its own (a lock per id), held while it runs
+        from skyhook_analysis.node_processes import BENCHMARK_DOMAIN_IDS, claim_domain_id
+        domain_id, _lock = claim_domain_id(BENCHMARK_DOMAIN_IDS)
+        os.environ['ROS_DOMAIN_ID'] = str(domain_id)
     print(f'machine: {machine()}; load average before: {os.getloadavg()[0]:.2f}')
     loops, fulls = [], []
     for repeat in range(args.repeats):      # interleaved: the machine's load changes between runs

@@ -32,11 +32,9 @@ from __future__ import annotations
 
 import argparse
 import csv
-import fcntl
 import json
 import os
 import platform
-import random
 import re
 import shutil
 import sys
@@ -49,7 +47,7 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 import yaml  # noqa: E402
 from ament_index_python.packages import get_package_share_directory  # noqa: E402
 
-from skyhook_analysis.node_processes import NodeProcess, wait_all  # noqa: E402
+from skyhook_analysis.node_processes import SOAK_DOMAIN_IDS, NodeProcess, claim_domain_id, wait_all  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PERIOD_NS = 1_000_000                 # control period h of config/paper.yaml
@@ -57,28 +55,6 @@ NODES = ('controller', 'recorder', 'plant', 'road')
 RSS_BOUND_MIB = 32.0
 EXIT_CHECK_FAILED = 1
 EXIT_RIG_FAILED = 3
-
-
-# Domain ids 215-232 are valid on Linux (their ports lie above the ephemeral range) and
-# nothing else here picks them: the test runs claim 10-99, while the launcher and the
-# benchmarks draw ids from 1-200 at random without a claim, which for an hour-long run
-# would sooner or later mean another rig's messages on the soak's topics.
-SOAK_DOMAIN_IDS = range(215, 233)
-
-
-def claim_domain_id(ids=SOAK_DOMAIN_IDS) -> tuple[int, object]:
-    """A ROS_DOMAIN_ID no other soak (or test run) holds, by the tests' lock file per id, and its lock."""
-    ids = list(ids)
-    random.shuffle(ids)
-    for domain_id in ids:
-        handle = open(f'/tmp/skyhook-rig-domain-{domain_id}.lock', 'w')
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        return domain_id, handle
-    raise RuntimeError(f'no free ROS_DOMAIN_ID in {ids[0]}..{ids[-1]}')
 
 
 def paper_config() -> Path:
@@ -468,7 +444,7 @@ def main(argv=None) -> int:
     if args.warmup_s is not None and not 0 <= args.warmup_s < args.sim_s:
         parser.error('--warmup-s must be >= 0 and shorter than --sim-s')
     if args.domain_id is None:
-        domain_id, _lock = claim_domain_id()
+        domain_id, _lock = claim_domain_id(SOAK_DOMAIN_IDS)
     else:
         domain_id = args.domain_id
     os.environ['ROS_DOMAIN_ID'] = str(domain_id)

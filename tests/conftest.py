@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import fcntl
 import os
-import random
 
 import pytest
 
@@ -14,25 +12,12 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 _DOMAIN_LOCK = None
 
 
-def _claim_domain_id() -> int:
-    """Claim a ROS_DOMAIN_ID no other test run on this machine holds (an flock per id)."""
-    global _DOMAIN_LOCK
-    ids = list(range(10, 100))
-    random.shuffle(ids)
-    for domain_id in ids:
-        handle = open(f'/tmp/skyhook-rig-domain-{domain_id}.lock', 'w')
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        _DOMAIN_LOCK = handle
-        return domain_id
-    raise RuntimeError('no free ROS_DOMAIN_ID in 10..99 for this test run')
-
-
 def pytest_configure(config):
-    os.environ['ROS_DOMAIN_ID'] = str(_claim_domain_id())
+    """Claim a ROS_DOMAIN_ID no other test run on this machine holds, for the whole run."""
+    global _DOMAIN_LOCK
+    from skyhook_analysis.node_processes import TEST_DOMAIN_IDS, claim_domain_id
+    domain_id, _DOMAIN_LOCK = claim_domain_id(TEST_DOMAIN_IDS)
+    os.environ['ROS_DOMAIN_ID'] = str(domain_id)
 
 
 @pytest.fixture(scope='session')

@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import random
 import shutil
 import sys
 import time
@@ -22,7 +21,7 @@ from pathlib import Path
 
 import yaml
 
-from .node_processes import NodeProcess, NodeProcessError
+from .node_processes import LAUNCHER_DOMAIN_IDS, NodeProcess, NodeProcessError, claim_domain_id
 
 DEFAULT_CONFIG = 'paper.yaml'
 
@@ -224,9 +223,10 @@ def _parse_override(text: str):
 def main(argv=None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    # 100-149: clear of the tests' locked 10-99, the benchmarks' 150-199 and the soak's 215-232.
-    os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(100, 149)))
     try:
+        if 'ROS_DOMAIN_ID' not in os.environ:     # a domain of its own, held for the run
+            domain_id, _lock = claim_domain_id(LAUNCHER_DOMAIN_IDS)
+            os.environ['ROS_DOMAIN_ID'] = str(domain_id)
         return run(args)
     except (LaunchError, NodeProcessError) as err:
         print(f'error: {err}', file=sys.stderr)

@@ -8,7 +8,9 @@ to a log file.
 
 from __future__ import annotations
 
+import fcntl
 import os
+import random
 import signal
 import subprocess
 import time
@@ -36,6 +38,36 @@ def find_executable(package: str, executable: str) -> Path:
     if not os.access(path, os.X_OK):
         raise NodeProcessError(f"package '{package}' has no executable '{executable}' ({path})")
     return path
+
+
+# ROS_DOMAIN_IDs by user, each claimed with a lock file so that two runs on one machine never
+# share a domain: test runs 10-99, the launcher 100-149, the benchmarks 150-199, the soak 215-232.
+TEST_DOMAIN_IDS = range(10, 100)
+LAUNCHER_DOMAIN_IDS = range(100, 150)
+BENCHMARK_DOMAIN_IDS = range(150, 200)
+SOAK_DOMAIN_IDS = range(215, 233)
+
+
+def claim_domain_id(ids) -> tuple[int, object]:
+    """A ROS_DOMAIN_ID from `ids` that no other run on this machine holds, and its lock.
+
+    The lock (an flock on /tmp/skyhook-rig-domain-<id>.lock) lasts as long as the returned
+    handle stays open, normally the claiming process's life.
+
+    Raises:
+        NodeProcessError: every id in `ids` is taken.
+    """
+    ids = list(ids)
+    random.shuffle(ids)
+    for domain_id in ids:
+        handle = open(f'/tmp/skyhook-rig-domain-{domain_id}.lock', 'w')
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        return domain_id, handle
+    raise NodeProcessError(f'no free ROS_DOMAIN_ID in {min(ids)}..{max(ids)}')
 
 
 def format_parameter(value) -> str:
