@@ -53,7 +53,7 @@ def test_bad_input_on_every_topic_is_rejected_and_the_dwell_is_still_measured_ex
     report = json.loads((tmp_path / 'analysis.json').read_text())
     assert report['rejected'] == bad
     assert report['received'][ROAD_PROFILE] == 6001 and report['received'][PLANT_STATE] == 6001
-    assert int(values['rejected /road/profile not_finite']) == 12
+    assert int(values['rejected /road/profile not_finite:position']) == 12
     assert int(values['rejected /road/profile stamp_not_increasing']) == 24
     assert int(values['rejected /plant/state wrong_names']) == 12
     (dwell,) = report['dwells']

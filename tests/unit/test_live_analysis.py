@@ -160,3 +160,14 @@ def test_ride_metrics_do_not_depend_on_how_the_samples_were_batched():
     for part in np.split(rows, cuts):
         pieces.add_signals(part)
     assert pieces.ride_summary() == whole.ride_summary()
+
+
+def test_a_dwell_comparison_carries_exactly_the_published_fields_in_their_order():
+    from skyhook_analysis.rig_configuration import Prediction, dwell_comparison
+    from skyhook_plant.topics import TRANSMISSIBILITY_FIELDS
+    _, sim, x, v = _stepped_run((2.0,), 8.0)
+    (dwell,) = _feed(LiveAnalyzer(AnalysisSettings(), STATIC_LOAD_N), sim.t_s, x, v, sim.states)
+    values = dwell_comparison(dwell, Prediction(0.5, True, -1.0, 0.25))
+    assert tuple(values) == TRANSMISSIBILITY_FIELDS
+    assert values['harmonic_vs_averaging'] == pytest.approx(dwell.measurement.harmonic_ratio / 0.5 - 1)
+    assert math.isnan(dwell_comparison(dwell, None)['averaging_ratio'])

@@ -22,24 +22,31 @@ import numpy as np
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from skyhook_plant import topics
-from skyhook_plant.messages import RejectCounter, joint_state_problem
+from skyhook_plant.messages import RejectCounter
 from skyhook_plant.node_support import (ERROR, OK, WARN, DiagnosticsPublisher, PeerWatch, declare,
                                         declare_dataclass, flush_publishers, run_node)
 from skyhook_plant.quarter_car import ParameterError, require_non_negative, require_positive
-from skyhook_plant.ros_io import DirectReader, ServiceResponder, ignore, rig_qos, stamp_to_ns
+from skyhook_plant.ros_io import DirectReader, ServiceResponder, decode_joint_state, ignore, rig_qos
 from skyhook_plant.wire import joint_state_template
 
 from .live_analysis import STANDARD_GRAVITY_MPS2, AnalysisSettings, DelayMeter, DwellResult, LiveAnalyzer
-from .rig_configuration import Predictions, RigConfiguration, configuration_problem
-from .rig_report import relative_difference, write_report
+from .rig_configuration import Predictions, RigConfiguration, configuration_problem, dwell_comparison
+from .rig_report import write_report
 
 CONFIGURATION_SOURCES = ('auto', 'nodes', 'topic')
 WATCHED_STATUS = ('skyhook_plant: plant', 'skyhook_controller: controller')
+# What the analysis reads, as the rig publishes it: topic -> (joint names, array fields, values per field).
+INPUT_LAYOUTS = {
+    topics.ROAD_PROFILE: (topics.ROAD_JOINTS, ('position', 'velocity'), (1, 1)),
+    topics.PLANT_STATE: (topics.STATE_JOINTS, ('position', 'velocity'), (2, 2)),
+    topics.PLANT_SIGNALS: (topics.SIGNAL_NAMES, ('position',), (len(topics.SIGNAL_NAMES),)),
+    topics.DAMPER_COMMAND: (topics.COMMAND_JOINTS, ('effort', 'velocity'), (1, 1)),
+}
 ROAD_PARAMETER_WAIT_S = 5.0   # the road's parameters are optional: wait this much longer for them, s
 BATCH_PERIOD_S = 0.02      # the loop drains its subscriptions this often (fewer wake-ups than one per message)
 SIGNAL_BODY, SIGNAL_STROKE, SIGNAL_TYRE = (topics.SIGNAL_NAMES.index(n) for n in
@@ -109,21 +116,8 @@ class AnalysisNode(Node):
         self._service_responder = ServiceResponder(self)
         self._reader = DirectReader(self, [self._state_sub, self._road_sub, self._signals_sub, self._command_sub,
                                            self._config_sub, self._diagnostics_sub])
-        ser = serialize_message
-        self._wires = {
-            topics.PLANT_STATE: joint_state_template(JointState, topics.STATE_JOINTS, ('position', 'velocity'),
-                                                     (2, 2), ser),
-            topics.ROAD_PROFILE: joint_state_template(JointState, topics.ROAD_JOINTS, ('position', 'velocity'),
-                                                      (1, 1), ser),
-            topics.PLANT_SIGNALS: joint_state_template(JointState, topics.SIGNAL_NAMES, ('position',),
-                                                       (len(topics.SIGNAL_NAMES),), ser),
-            topics.DAMPER_COMMAND: joint_state_template(JointState, topics.COMMAND_JOINTS, ('effort', 'velocity'),
-                                                        (1, 1), ser),
-        }
-        self._fields = {topics.PLANT_STATE: (topics.STATE_JOINTS, ('position', 'velocity')),
-                        topics.ROAD_PROFILE: (topics.ROAD_JOINTS, ('position', 'velocity')),
-                        topics.PLANT_SIGNALS: (topics.SIGNAL_NAMES, ('position',)),
-                        topics.DAMPER_COMMAND: (topics.COMMAND_JOINTS, ('effort', 'velocity'))}
+        self._wires = {topic: (joint_state_template(JointState, names, fields, counts, serialize_message), names)
+                       for topic, (names, fields, counts) in INPUT_LAYOUTS.items()}
         self._last_stamp = dict.fromkeys(self._wires, -1)
         self._received = dict.fromkeys(self._wires, 0)
         self._rejects = RejectCounter()
@@ -226,25 +220,12 @@ class AnalysisNode(Node):
 
     def _parse(self, topic: str, raw: bytes):
         """(stamp_ns, values...) of a valid, in-order message, else None (counted)."""
-        values = self._wires[topic].parse(raw)
-        if values is None:
-            try:
-                msg = deserialize_message(raw, JointState)
-            except Exception:   # noqa: BLE001 - any undecodable payload is one rejection
-                self._reject(topic, 'undecodable', -1)
-                return None
-            names, fields = self._fields[topic]
-            problem = joint_state_problem(msg, names, fields)
-            stamp_ns = stamp_to_ns(msg.header.stamp)
-            if problem:
-                self._reject(topic, problem, stamp_ns)
-                return None
-            values = (stamp_ns, *[v for f in fields for v in getattr(msg, f)])
-        elif not all(math.isfinite(v) for v in values[1:]):
-            self._reject(topic, 'not_finite', values[0])
-            return None
-        if values[0] <= self._last_stamp[topic]:
-            self._reject(topic, 'stamp_not_increasing', values[0])
+        wire, names = self._wires[topic]
+        values, problem = decode_joint_state(wire, raw, names)
+        if problem is None and values[0] <= self._last_stamp[topic]:
+            problem = 'stamp_not_increasing'
+        if problem is not None:
+            self._reject(topic, problem, values[0])
             return None
         self._last_stamp[topic] = values[0]
         self._received[topic] += 1
@@ -310,30 +291,12 @@ class AnalysisNode(Node):
     def _publish_dwells(self, solved) -> None:
         for dwell, prediction in solved:
             self._results.append((dwell, prediction))
-            m = dwell.measurement
-            avg = prediction.averaging_ratio if prediction else math.nan
-            passive = prediction.passive_exact_ratio if prediction else math.nan
-            values = {
-                'freq_hz': m.freq_hz, 'road_amplitude_m': dwell.road_amplitude_m, 'peak_ratio': m.peak_ratio,
-                'harmonic_ratio': m.harmonic_ratio, 'harmonic_phase_rad': m.harmonic_phase_rad,
-                'steady': float(dwell.steady), 'steady_after_s': dwell.steady_after_s,
-                'cycle_variation': dwell.cycle_variation,
-                'window_s': m.window_end_s - m.window_start_s, 'cycles': float(dwell.cycles),
-                'averaging_ratio': avg,
-                'averaging_stable': float(prediction.averaging_stable) if prediction else math.nan,
-                'averaging_max_real_per_s': prediction.averaging_max_real_per_s if prediction else math.nan,
-                'peak_vs_averaging': relative_difference(m.peak_ratio, avg),
-                'harmonic_vs_averaging': relative_difference(m.harmonic_ratio, avg),
-                'passive_exact_ratio': passive, 'harmonic_vs_passive': relative_difference(m.harmonic_ratio, passive),
-                'weighted_body_accel_rms_mps2': dwell.ride.weighted_body_accel_rms_mps2,
-                'stroke_rms_m': dwell.ride.stroke_rms_m,
-                'dynamic_tyre_load_rms_ratio': dwell.ride.dynamic_tyre_load_rms_ratio,
-            }
+            values = dwell_comparison(dwell, prediction)
             self._dwell_pub.publish(_values_message(dwell.end_s, topics.TRANSMISSIBILITY_FIELDS, values))
             self.get_logger().info(
-                f'{m.freq_hz:.4f} Hz: |x2|/b peak {m.peak_ratio:.5f}, first harmonic {m.harmonic_ratio:.5f}, '
-                f'averaging {avg:.5f} ({100 * relative_difference(m.harmonic_ratio, avg):+.2f} %), '
-                f'{"steady" if dwell.steady else "NOT steady"}')
+                f'{values["freq_hz"]:.4f} Hz: |x2|/b peak {values["peak_ratio"]:.5f}, first harmonic '
+                f'{values["harmonic_ratio"]:.5f}, averaging {values["averaging_ratio"]:.5f} '
+                f'({100 * values["harmonic_vs_averaging"]:+.2f} %), {"steady" if dwell.steady else "NOT steady"}')
 
     def _publish_ride(self, force: bool = False) -> None:
         if self._analyzer is None:
@@ -420,7 +383,7 @@ class AnalysisNode(Node):
 
 def _values_message(t_s: float, names, values: dict) -> JointState:
     """A JointState carrying named values: name = the field names, position = the values."""
-    msg = JointState(name=list(names), position=[float(values[n]) for n in names])
+    msg = JointState(name=list(names), position=[math.nan if values[n] is None else float(values[n]) for n in names])
     t_ns = round(t_s * 1e9)
     msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
     return msg

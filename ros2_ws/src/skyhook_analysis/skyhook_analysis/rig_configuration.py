@@ -179,6 +179,38 @@ class Predictions:
         return result.transmissibility
 
 
+def relative_difference(value: float, reference: float) -> float:
+    """value / reference - 1 (NaN when the reference is 0 or not finite)."""
+    if not math.isfinite(reference) or reference == 0.0:
+        return math.nan
+    return value / reference - 1.0
+
+
+def dwell_comparison(dwell, prediction: Prediction | None) -> dict:
+    """One dwell against its references: topics.TRANSMISSIBILITY_FIELDS, in that order.
+
+    What the analysis node publishes and the report's table starts from. Yes/no stay
+    bool (averaging_stable None without a prediction), counts int.
+    """
+    m = dwell.measurement
+    avg = prediction.averaging_ratio if prediction else math.nan
+    passive = prediction.passive_exact_ratio if prediction else math.nan
+    return {
+        'freq_hz': m.freq_hz, 'road_amplitude_m': dwell.road_amplitude_m, 'peak_ratio': m.peak_ratio,
+        'harmonic_ratio': m.harmonic_ratio, 'harmonic_phase_rad': m.harmonic_phase_rad,
+        'steady': dwell.steady, 'steady_after_s': dwell.steady_after_s, 'cycle_variation': dwell.cycle_variation,
+        'window_s': m.window_end_s - m.window_start_s, 'cycles': dwell.cycles,
+        'averaging_ratio': avg, 'averaging_stable': bool(prediction.averaging_stable) if prediction else None,
+        'averaging_max_real_per_s': prediction.averaging_max_real_per_s if prediction else math.nan,
+        'peak_vs_averaging': relative_difference(m.peak_ratio, avg),
+        'harmonic_vs_averaging': relative_difference(m.harmonic_ratio, avg),
+        'passive_exact_ratio': passive, 'harmonic_vs_passive': relative_difference(m.harmonic_ratio, passive),
+        'weighted_body_accel_rms_mps2': dwell.ride.weighted_body_accel_rms_mps2,
+        'stroke_rms_m': dwell.ride.stroke_rms_m,
+        'dynamic_tyre_load_rms_ratio': dwell.ride.dynamic_tyre_load_rms_ratio,
+    }
+
+
 def configuration_problem(config: RigConfiguration) -> str | None:
     """Why predictions cannot be made for `config`, or None."""
     if not config.known:

@@ -21,14 +21,8 @@ import numpy as np
 
 from skyhook_plant.quarter_car import ParameterError, passive_transmissibility
 
-from .rig_configuration import Predictions, RigConfiguration, configuration_problem
-
-
-def relative_difference(value: float, reference: float) -> float:
-    """value / reference - 1 (NaN when the reference is 0 or not finite)."""
-    if not math.isfinite(reference) or reference == 0.0:
-        return math.nan
-    return value / reference - 1.0
+from .rig_configuration import (Predictions, RigConfiguration, configuration_problem, dwell_comparison,
+                                relative_difference)
 
 
 def offline_numerics(config: RigConfiguration, freqs_hz, road_amplitude_m: float):
@@ -126,30 +120,16 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
     rows = []
     for i, (dwell, prediction) in enumerate(results):
         m = dwell.measurement
-        avg = prediction.averaging_ratio if prediction else math.nan
-        passive = prediction.passive_exact_ratio if prediction else math.nan
         dde_max = float(dde.transmissibility_max[i]) if dde is not None else math.nan
         dde_h1 = float(dde.transmissibility_h1[i]) if dde is not None else math.nan
         replica_peak, replica_h1 = replica[i] if replica is not None else (math.nan, math.nan)
-        rows.append({
-            'freq_hz': m.freq_hz, 'road_amplitude_m': dwell.road_amplitude_m, 'peak_ratio': m.peak_ratio,
-            'harmonic_ratio': m.harmonic_ratio, 'harmonic_phase_rad': m.harmonic_phase_rad,
-            'steady': dwell.steady, 'steady_after_s': dwell.steady_after_s, 'cycle_variation': dwell.cycle_variation,
-            'window_s': m.window_end_s - m.window_start_s, 'cycles': dwell.cycles,
+        rows.append(dwell_comparison(dwell, prediction) | {
             'replica_peak_ratio': replica_peak, 'replica_harmonic_ratio': replica_h1,
             'peak_vs_replica': relative_difference(m.peak_ratio, replica_peak),
             'harmonic_vs_replica': relative_difference(m.harmonic_ratio, replica_h1),
             'offline_max_ratio': dde_max, 'offline_harmonic_ratio': dde_h1,
             'peak_vs_offline': relative_difference(m.peak_ratio, dde_max),
             'harmonic_vs_offline': relative_difference(m.harmonic_ratio, dde_h1),
-            'averaging_ratio': avg, 'averaging_stable': bool(prediction.averaging_stable) if prediction else None,
-            'averaging_max_real_per_s': prediction.averaging_max_real_per_s if prediction else math.nan,
-            'peak_vs_averaging': relative_difference(m.peak_ratio, avg),
-            'harmonic_vs_averaging': relative_difference(m.harmonic_ratio, avg),
-            'passive_exact_ratio': passive, 'harmonic_vs_passive': relative_difference(m.harmonic_ratio, passive),
-            'weighted_body_accel_rms_mps2': dwell.ride.weighted_body_accel_rms_mps2,
-            'stroke_rms_m': dwell.ride.stroke_rms_m,
-            'dynamic_tyre_load_rms_ratio': dwell.ride.dynamic_tyre_load_rms_ratio,
         })
     if rows:
         with open(out / 'transmissibility.csv', 'w', newline='', encoding='utf-8') as handle:

@@ -12,16 +12,16 @@ import math
 import time
 
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from .messages import RejectCounter, joint_state_problem
+from .messages import RejectCounter
 from .node_support import (ERROR, EXIT_RUNTIME_FAILURE, OK, WARN, DiagnosticsPublisher, declare, declare_vehicle,
                            flush_publishers, run_node)
 from .plant_core import PlantConfig, PlantCore, RoadSampleBuffer
 from .quarter_car import ParameterError, require_non_negative, require_positive
-from .ros_io import DirectReader, ServiceResponder, ignore, rig_qos, stamp_to_ns
+from .ros_io import DirectReader, ServiceResponder, decode_joint_state, ignore, rig_qos
 from .timing import LatenessHistogram
 from .topics import (CLOCK, COMMAND_JOINTS, DAMPER_COMMAND, PLANT_SIGNALS, PLANT_STATE, ROAD_JOINTS, ROAD_PROFILE,
                      SIGNAL_NAMES, STATE_JOINTS)
@@ -223,25 +223,19 @@ class PlantNode(Node):
         road = self._road.evaluate if not realtime else self._road_clamped
         core.step(road, force, coeff)
         self._road.discard_before(core.time_ns)
-        self._service_responder.poll()
-        if core.step_index & 255 == 0 and self._diagnostics.due():
-            self._publish_diagnostics()
+        if core.step_index & 255 == 0:        # housekeeping, not every step
+            self._service_responder.poll()
+            if self._diagnostics.due():
+                self._publish_diagnostics()
 
     # ---- road -------------------------------------------------------------------
 
     def _drain_road(self) -> None:
         take = self._road_reader.take
         sub = self._road_sub
-        parse = self._road_wire.parse
+        wire = self._road_wire
         while (raw := take(sub)) is not None:
-            sample = parse(raw)
-            problem = None
-            if sample is None:                  # not the canonical layout: check it field by field
-                msg = deserialize_message(raw, JointState)
-                problem = joint_state_problem(msg, ROAD_JOINTS, ('position', 'velocity'))
-                sample = (stamp_to_ns(msg.header.stamp), *msg.position[:1], *msg.velocity[:1])
-            elif not (math.isfinite(sample[1]) and math.isfinite(sample[2])):
-                problem = 'not_finite:position' if not math.isfinite(sample[1]) else 'not_finite:velocity'
+            sample, problem = decode_joint_state(wire, raw, ROAD_JOINTS)
             if problem is None:
                 try:
                     self._road.append(*sample)
@@ -355,20 +349,11 @@ class PlantNode(Node):
 
     def _check_command(self, raw: bytes):
         """(stamp ns, F, vr) of a serialized command, or None (rejected, counted)."""
-        command = self._command_wire.parse(raw)
-        if command is not None:
-            if math.isfinite(command[1]) and math.isfinite(command[2]):
-                return command
-            problem = 'not_finite:effort' if not math.isfinite(command[1]) else 'not_finite:velocity'
-            self._reject(DAMPER_COMMAND, problem, command[0])
-            return None
-        msg = deserialize_message(raw, JointState)
-        problem = joint_state_problem(msg, COMMAND_JOINTS, ('effort', 'velocity'))
-        stamp = stamp_to_ns(msg.header.stamp)
-        if problem is not None:
-            self._reject(DAMPER_COMMAND, problem, stamp)
-            return None
-        return stamp, msg.effort[0], msg.velocity[0]
+        command, problem = decode_joint_state(self._command_wire, raw, COMMAND_JOINTS)
+        if problem is None:
+            return command
+        self._reject(DAMPER_COMMAND, problem, command[0])
+        return None
 
     def _enter_fallback(self, t_ns: int) -> None:
         self._fallback = True

@@ -7,13 +7,17 @@ going through an executor (about 1.5x the round-trip rate of `spin_once` here).
 
 from __future__ import annotations
 
+import math
 import time
 
 import rclpy
 from rclpy import _rclpy_pybind11 as _rclpy
 from rclpy.exceptions import InvalidHandle
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
 
+from .messages import joint_state_problem
 from .topics import RIG_QOS_DEPTH
 
 
@@ -57,6 +61,35 @@ class DirectReader:
         for sub in self._subscriptions:
             self._wait_set.add_subscription(sub.handle)
         self._wait_set.wait(-1 if timeout_s is None else max(0, int(timeout_s * 1e9)))
+
+
+def decode_joint_state(wire, raw: bytes, names: tuple[str, ...]):
+    """(values, problem) of a serialized JointState carrying `wire`'s fields for `names`.
+
+    values is (stamp_ns, *values in the wire's slot order); problem is None, or why the
+    message is unusable ('undecodable', 'wrong_names', 'wrong_length:<field>',
+    'not_finite:<field>'), values then holding at least the stamp when it could be read.
+    The canonical layout is read straight from the bytes; anything else is deserialized
+    and checked field by field, so no message is rejected for its layout alone.
+    """
+    values = wire.parse(raw)
+    if values is None:
+        try:
+            msg = deserialize_message(raw, JointState)
+        except Exception:   # noqa: BLE001 - any undecodable payload is one rejection
+            return (-1,), 'undecodable'
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        problem = joint_state_problem(msg, names, wire.fields)
+        if problem is not None:
+            return (stamp_ns,), problem
+        return (stamp_ns, *[v for field in wire.fields for v in getattr(msg, field)]), None
+    i = 1
+    for field, count in zip(wire.fields, wire.counts):
+        for value in values[i:i + count]:
+            if not math.isfinite(value):
+                return values, f'not_finite:{field}'
+        i += count
+    return values, None
 
 
 def ignore(_msg) -> None:

@@ -96,6 +96,7 @@ class JointStateWire:
         # on the wire ends with the last field, and strict readers (rosbags) insist on that.
         template = template[:size]
         self.fields = fields
+        self.counts = counts
         self.size = size
         self._buffer = bytearray(template)
         for lo, hi in padding:
