@@ -249,6 +249,11 @@ class _Segment:
     body_done: int = 0              # cycles whose body amplitude is known
     quiet_run: int = 0              # consecutive cycles below settle_tolerance
     steady_from_s: float = math.nan
+    amplitude_sum_m: float = 0.0    # of the cycles' road amplitudes (their mean, per cycle, in O(1))
+
+    def add(self, cycle: _Cycle) -> None:
+        self.cycles.append(cycle)
+        self.amplitude_sum_m += cycle.road_amplitude_m
 
     @property
     def start_s(self) -> float:
@@ -264,7 +269,7 @@ class _Segment:
 
     @property
     def road_amplitude_m(self) -> float:
-        return float(np.mean([c.road_amplitude_m for c in self.cycles]))
+        return self.amplitude_sum_m / len(self.cycles)
 
 
 class LiveAnalyzer:
@@ -360,11 +365,11 @@ class LiveAnalyzer:
             fits = (abs((end - start) - period) <= s.freq_tolerance * period
                     and abs(cycle.road_amplitude_m - amplitude) <= s.amplitude_tolerance * amplitude)
             if fits:
-                seg.cycles.append(cycle)
+                seg.add(cycle)
                 return
         self._close_segment()
         if cycle is not None:
-            self._segment.cycles.append(cycle)
+            self._segment.add(cycle)
 
     def _road_cycle(self, start: float, end: float):
         """The road cycle [start, end) if it is a clean sinusoid, else None."""
@@ -455,7 +460,7 @@ class LiveAnalyzer:
         seg = self._segment
         state_end = self._state.last_time_s
         while seg.cycles and seg.cycles[-1].end_s > state_end:
-            seg.cycles.pop()
+            seg.amplitude_sum_m -= seg.cycles.pop().road_amplitude_m
         seg.body_done = min(seg.body_done, len(seg.cycles))
         self._close_segment()
         self._closed = [c for c in self._closed if c.end_s <= state_end]

@@ -127,9 +127,9 @@ class ControllerNode(Node):
         plant = self.plant_watch
         services = self.service_responder
         while not stop:
-            services.poll()
             raw = take(sub)
-            if raw is None:
+            if raw is None:                 # idle (every step in lockstep): housekeeping
+                services.poll()
                 if self.diagnostics_pub.due():
                     self.publish_diagnostics()
                 if plant.gone(sub.get_publisher_count()):
