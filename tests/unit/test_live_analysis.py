@@ -12,7 +12,7 @@ from skyhook_analysis.transmissibility import measure_dwell
 from skyhook_plant.quarter_car import ParameterError, QuarterCarParams, passive_transmissibility
 from skyhook_plant.road import profile_from_parameters
 
-STATIC_LOAD_N = 276.0 * 9.80665
+STATIC_LOAD_N = QuarterCarParams().static_tyre_load_n
 PAPER_LOOP = {'tau_s': 0.01, 'delay_applies_to': 'relative_velocity', 'damper_mode': 'force'}
 
 # ISO 2631-1:1997 Table 3, Wk weighting factors x 1000 at the one-third-octave frequencies.

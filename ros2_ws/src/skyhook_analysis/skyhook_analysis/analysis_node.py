@@ -30,11 +30,11 @@ from skyhook_plant import topics
 from skyhook_plant.messages import RejectCounter
 from skyhook_plant.node_support import (ERROR, OK, WARN, DiagnosticsPublisher, PeerWatch, declare,
                                         declare_dataclass, flush_publishers, run_node)
-from skyhook_plant.quarter_car import ParameterError, require_non_negative, require_positive
+from skyhook_plant.quarter_car import ParameterError, QuarterCarParams, require_non_negative, require_positive
 from skyhook_plant.ros_io import DirectReader, ServiceResponder, decode_joint_state, ignore, rig_qos
 from skyhook_plant.wire import joint_state_template
 
-from .live_analysis import STANDARD_GRAVITY_MPS2, AnalysisSettings, DelayMeter, DwellResult, LiveAnalyzer
+from .live_analysis import AnalysisSettings, DelayMeter, DwellResult, LiveAnalyzer
 from .rig_configuration import Predictions, RigConfiguration, configuration_problem, dwell_comparison
 from .rig_report import write_report
 
@@ -204,9 +204,9 @@ class AnalysisNode(Node):
         if self._fetcher is not None:
             self._fetcher.close()
             self._fetcher = None
-        vehicle = config.vehicle if not problem else None
-        static_load_n = ((vehicle.m1 + vehicle.m2) if vehicle else 276.0) * STANDARD_GRAVITY_MPS2
-        self._analyzer = LiveAnalyzer(self.settings, static_load_n, config.period_s if config.known else 1e-3)
+        vehicle = config.vehicle if not problem else QuarterCarParams()   # the paper's car when unknown
+        self._analyzer = LiveAnalyzer(self.settings, vehicle.static_tyre_load_n,
+                                      config.period_s if config.known else 1e-3)
         for topic, rows in self._pending.items():
             self._feed(topic, rows)
         self._pending = {name: [] for name in self._wires}

@@ -34,8 +34,6 @@ from skyhook_plant.quarter_car import ParameterError, require_positive
 from .iso2631 import WkFilter
 from .transmissibility import DwellMeasurement, first_harmonic, measure_dwell
 
-STANDARD_GRAVITY_MPS2 = 9.80665
-
 
 @dataclass(frozen=True)
 class AnalysisSettings:
