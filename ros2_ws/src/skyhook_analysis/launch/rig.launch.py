@@ -45,6 +45,8 @@ ARGUMENTS = [
 
 
 def _nodes(context):
+    # Discovery stays on this host unless the user has chosen otherwise (the nodes inherit it).
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     arg = {name: LaunchConfiguration(name).perform(context) for name, _, _ in ARGUMENTS}
     models = delay_model_settings()
     if arg['delay_model'] not in models:
