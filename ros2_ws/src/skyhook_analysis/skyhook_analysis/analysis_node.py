@@ -316,6 +316,7 @@ class AnalysisNode(Node):
                   ('current_freq_hz', f'{a.current_freq_hz:.6f}' if a else 'nan'),
                   ('current_cycles', a.current_cycles if a else 0),
                   ('current_steady', a.current_steady if a else False),
+                  ('segments_not_measured', a.rejected_dwells if a else 0),
                   ('realized_delay_s', f'{self._delay.realized_delay_s:.6f}'),
                   ('buffered_samples', a.buffered_samples if a else sum(map(len, self._pending.values())))]
         values += [(f'received {t}', n) for t, n in self._received.items()]

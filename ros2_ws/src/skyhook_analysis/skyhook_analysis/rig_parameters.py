@@ -11,8 +11,6 @@ a node started after the analysis and gone again before its services were discov
 
 from __future__ import annotations
 
-import time
-
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
@@ -64,7 +62,6 @@ class ParameterFetcher:
         self._announced = {_qualified(name): {} for name in node_names}
         self._events = self._helper.create_subscription(ParameterEvent, '/parameter_events', self._on_event,
                                                         qos_profile_parameter_events)
-        self.started_s = time.monotonic()
 
     def _on_event(self, event) -> None:
         values = self._announced.get(event.node)
@@ -88,9 +85,6 @@ class ParameterFetcher:
         """What that node announced on /parameter_events since the fetcher started (complete
         only for a node that started afterwards and has finished its start-up)."""
         return dict(self._announced[_qualified(name)])
-
-    def pending(self) -> list[str]:
-        return [name for name, remote in self._remotes.items() if remote.values is None]
 
     def close(self) -> None:
         self._executor.remove_node(self._helper)
