@@ -147,3 +147,26 @@ def test_invalid_parameters_exit_non_zero_with_one_line(param, value, tmp_path):
     assert code == 2
     lines = [line for line in proc.log_text().splitlines() if line.strip()]
     assert len(lines) == 1 and f"parameter '{param}'" in lines[0]
+
+
+@pytest.mark.parametrize('measure_state_age, clock_subscriptions', [(False, 0), (True, 1)])
+def test_controller_with_sim_time_subscribes_to_clock_only_to_measure_state_age(
+        ros_node, tmp_path, measure_state_age, clock_subscriptions):
+    """It takes its time from the state stamps: rclpy's own /clock subscription would only cost a delivery per step."""
+    params = {'use_sim_time': True, 'measure_state_age': measure_state_age}
+    def controller_endpoints(infos):
+        return [info for info in infos if info.node_name == 'controller']
+
+    with NodeProcess('skyhook_controller', 'controller_node', tmp_path / 'controller.log', params) as proc:
+        drv = StateDriver(ros_node)
+        drv.wait_connected()
+        drv.diagnostics(until=lambda values: True)      # up and publishing: its endpoints are announced
+        deadline = time.monotonic() + 5.0               # discovery may still be on its way: look a while
+        while time.monotonic() < deadline:
+            clock_subscribers = controller_endpoints(ros_node.get_subscriptions_info_by_topic(topics.CLOCK))
+            if len(clock_subscribers) != 0 and clock_subscriptions:
+                break
+            time.sleep(0.1)
+        assert controller_endpoints(ros_node.get_publishers_info_by_topic(topics.DIAGNOSTICS))
+        assert len(clock_subscribers) == clock_subscriptions, proc.log_text()
+        assert proc.stop() == 0, proc.log_text()

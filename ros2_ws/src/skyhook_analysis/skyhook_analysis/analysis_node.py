@@ -28,8 +28,8 @@ from std_msgs.msg import String
 
 from skyhook_plant import topics
 from skyhook_plant.messages import RejectCounter
-from skyhook_plant.node_support import (ERROR, OK, WARN, DiagnosticsPublisher, PeerWatch, declare,
-                                        declare_dataclass, flush_publishers, run_node)
+from skyhook_plant.node_support import (ERROR, OK, WARN, DiagnosticsPublisher, PeerWatch, declare, declare_dataclass,
+                                        drop_time_source_subscription, flush_publishers, run_node)
 from skyhook_plant.quarter_car import ParameterError, QuarterCarParams, require_non_negative, require_positive
 from skyhook_plant.ros_io import DirectReader, ServiceResponder, decode_joint_state, ignore, rig_qos
 from skyhook_plant.wire import joint_state_template
@@ -68,6 +68,7 @@ class AnalysisNode(Node):
 
     def __init__(self, stop):
         super().__init__('analysis')
+        drop_time_source_subscription(self)
         self._stop = stop
         d = lambda name, default, text: declare(self, name, default, text)  # noqa: E731
         self.settings = AnalysisSettings(**declare_dataclass(self, AnalysisSettings, SETTINGS_DESCRIPTIONS))

@@ -22,7 +22,8 @@ from pathlib import Path
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from skyhook_plant.node_support import EXIT_BAD_PARAMETER, EXIT_RUNTIME_FAILURE, declare, run_node
+from skyhook_plant.node_support import (EXIT_BAD_PARAMETER, EXIT_RUNTIME_FAILURE, declare,
+                                        drop_time_source_subscription, run_node)
 from skyhook_plant.quarter_car import ParameterError
 from skyhook_plant.ros_io import ServiceResponder
 from skyhook_plant.topics import RIG_QOS_DEPTH
@@ -80,6 +81,7 @@ class Recorder(Node):
 
     def __init__(self, stop):
         super().__init__('recorder')
+        drop_time_source_subscription(self)
         self._stop = stop
         output = declare(self, 'output', '', 'bag directory to create (must not exist)')
         specs = [s for s in declare(self, 'topics', [''], 'topics to record: "/name" (rig topics) or '

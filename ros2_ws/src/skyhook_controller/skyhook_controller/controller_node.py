@@ -25,7 +25,8 @@ from sensor_msgs.msg import JointState
 
 from skyhook_plant import topics
 from skyhook_plant.messages import RejectCounter, joint_state_problem
-from skyhook_plant.node_support import OK, WARN, DiagnosticsPublisher, PeerWatch, declare, declare_vehicle, run_node
+from skyhook_plant.node_support import (OK, WARN, DiagnosticsPublisher, PeerWatch, declare, declare_vehicle,
+                                        drop_time_source_subscription, run_node)
 from skyhook_plant.quarter_car import ParameterError, require_non_negative, require_positive
 from skyhook_plant.ros_io import DirectReader, ServiceResponder, ignore, rig_qos
 from skyhook_plant.wire import joint_state_template
@@ -49,6 +50,7 @@ class ControllerNode(Node):
 
     def __init__(self, stop):
         super().__init__('controller')
+        drop_time_source_subscription(self)
         self._stop = stop
         self.vehicle = declare_vehicle(self)
         law_name = declare(self, 'law', 'skyhook_on_off', 'control law: a registered name, an entry point of '

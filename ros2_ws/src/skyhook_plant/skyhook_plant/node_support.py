@@ -46,6 +46,21 @@ def init_ros(args=None) -> StopFlag:
     return StopFlag()
 
 
+def drop_time_source_subscription(node) -> None:
+    """Remove the /clock subscription rclpy makes for use_sim_time; for nodes that never spin.
+
+    The rig's nodes run their own wait-set loops and take their time base from the
+    message stamps (or, the road and the recorder, from their own /clock subscription),
+    so rclpy's subscription would never be read: it would only cost one more delivery of
+    every /clock message, inside the plant's loop step. use_sim_time keeps its meaning for
+    the node's parameters and for tools that read it.
+    """
+    time_source = node._time_source
+    if time_source._clock_sub is not None:
+        node.destroy_subscription(time_source._clock_sub)
+        time_source._clock_sub = None
+
+
 def declare(node, name: str, default, description: str):
     """Declare a ROS parameter with a description and return its value.
 

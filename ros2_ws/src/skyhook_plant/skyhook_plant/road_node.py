@@ -18,7 +18,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from .node_support import (EXIT_RUNTIME_FAILURE, OK, DiagnosticsPublisher, PeerWatch, declare, declare_dataclass,
-                           flush_publishers, run_node)
+                           drop_time_source_subscription, flush_publishers, run_node)
 from .quarter_car import ParameterError, require_non_negative, require_positive
 from .road import PROFILE_KINDS, make_profile
 from .ros_io import DirectReader, ServiceResponder, ignore, rig_qos, stamp_to_ns
@@ -50,6 +50,7 @@ class RoadNode(Node):
 
     def __init__(self, stop):
         super().__init__('road')
+        drop_time_source_subscription(self)
         self._stop = stop
         kind = declare(self, 'profile', 'harmonic', f'road profile: {" | ".join(PROFILE_KINDS)}')
         per_kind = {name: declare_dataclass(self, cls, PROFILE_DESCRIPTIONS, prefix=f'{name}.')
