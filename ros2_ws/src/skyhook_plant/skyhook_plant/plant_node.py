@@ -107,6 +107,7 @@ class PlantNode(Node):
         self._clock_wire = ClockWire(serialize_message(Clock()))
         self._state_wire = joint_state_template(JointState, STATE_JOINTS, ('position', 'velocity'), (2, 2),
                                                 serialize_message)
+        self._pending_signals = None     # the last step's /plant/signals, sent after the next state
         self._signals_wire = joint_state_template(JointState, SIGNAL_NAMES, ('position',), (len(SIGNAL_NAMES),),
                                                   serialize_message)
         self._road_wire = joint_state_template(JointState, ROAD_JOINTS, ('position', 'velocity'), (1, 1),
@@ -216,8 +217,8 @@ class PlantNode(Node):
         force, coeff = hold
         if self._publish_signals:
             road_x, road_v = self._road_at(t_ns * 1e-9, realtime)
-            self._signals_pub.publish(self._signals_wire.encode(t_ns, *core.signals(road_x, road_v, force,
-                                                                                  coeff).as_tuple()))
+            self._pending_signals = self._signals_wire.encode(t_ns, *core.signals(road_x, road_v, force,
+                                                                                coeff).as_tuple())
         if self._fallback:
             self._counts['fallback_steps'] += 1
         road = self._road.evaluate if not realtime else self._road_clamped
@@ -379,6 +380,17 @@ class PlantNode(Node):
             self._clock_pub.publish(self._clock_wire.encode(t_ns))
         x1, v1, x2, v2 = core.state
         self._state_pub.publish(self._state_wire.encode(t_ns, x1, x2, v1, v2))
+        self._publish_pending_signals()
+
+    def _publish_pending_signals(self) -> None:
+        """Publish the previous step's signals, now that the controller has the new state.
+
+        Only observers (recorder, analysis) read /plant/signals; sent here, their delivery
+        overlaps the controller's answer instead of lengthening the lockstep round trip.
+        """
+        if self._pending_signals is not None:
+            self._signals_pub.publish(self._pending_signals)
+            self._pending_signals = None
 
     def _reject(self, topic: str, reason: str, stamp_ns: int) -> None:
         if self._rejects.reject(topic, reason, time.monotonic()):
@@ -424,6 +436,7 @@ class PlantNode(Node):
         if self._jitter.count:
             summary.update(jitter_p50_s=self._jitter.percentile_s(50), jitter_p99_s=self._jitter.percentile_s(99),
                            jitter_max_s=self._jitter.max_s)
+        self._publish_pending_signals()
         self._publish_diagnostics()
         flush_publishers([self._clock_pub, self._state_pub, self._signals_pub, self._diagnostics.publisher])
         self.get_logger().info(f'plant done ({self._end_reason}): {core.step_index} steps, {sim_s:.3f} s sim in '
