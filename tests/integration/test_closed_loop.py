@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 
 from skyhook_analysis.discrete_rig import simulate, steady_amplitude
@@ -22,7 +23,7 @@ from skyhook_plant.plant_core import PlantConfig
 from skyhook_plant.quarter_car import QuarterCarParams
 from skyhook_plant.road import HarmonicRoad, SteppedSineRoad
 from skyhook_plant.ros_io import stamp_to_ns
-from skyhook_plant.topics import DAMPER_COMMAND, PLANT_SIGNALS, PLANT_STATE, SIGNAL_NAMES
+from skyhook_plant.topics import DAMPER_COMMAND, DIAGNOSTICS, PLANT_SIGNALS, PLANT_STATE, SIGNAL_NAMES
 from topic_probe import TopicProbe
 
 pytestmark = pytest.mark.integration
@@ -34,12 +35,18 @@ TOPICS = (PLANT_STATE, DAMPER_COMMAND, PLANT_SIGNALS)
 
 def run_rig(logs, duration_s: float, road: dict, plant: dict, controller: dict):
     """Run the lockstep rig for duration_s; (states, commands, signals) as lists of messages."""
-    recorder = TopicProbe({topic: JointState for topic in TOPICS}, name='closed_loop_probe')
+    recorder = TopicProbe({**{topic: JointState for topic in TOPICS}, DIAGNOSTICS: DiagnosticArray},
+                          name='closed_loop_probe')
     procs = []
     try:
-        ctrl = NodeProcess('skyhook_controller', 'controller_node', logs / 'controller.log', controller)
+        ctrl = NodeProcess('skyhook_controller', 'controller_node', logs / 'controller.log',
+                           {'diagnostics_period_s': 0.2, **controller})
         procs.append(ctrl)
-        assert recorder.wait_for(lambda: recorder.publisher_count(DAMPER_COMMAND) >= 1, 30.0)
+        # Both ends must have matched before the first state: the probe's reader (seen from
+        # here) and the controller's command writer (its diagnostics count its subscribers).
+        assert recorder.wait_for(lambda: recorder.publisher_count(DAMPER_COMMAND) >= 1 and any(
+            kv.key == 'command_subscribers' and int(kv.value) >= 1
+            for array in recorder.messages[DIAGNOSTICS] for status in array.status for kv in status.values), 30.0)
         road_proc = NodeProcess('skyhook_plant', 'road_node', logs / 'road.log', {'min_subscribers': 1, **road})
         procs.append(road_proc)
         plant_proc = NodeProcess('skyhook_plant', 'plant_node', logs / 'plant.log', {

@@ -239,6 +239,7 @@ class ControllerNode(Node):
             ('queue_depth', len(self.core.queue)),
             ('states_received', self.received),
             ('commands_sent', self.sent),
+            ('command_subscribers', self.command_pub.get_subscription_count()),
             ('initial_commands_sent', self.core.initial_commands),
             ('states_superseded', self.superseded),
             ('restarts', self.restarts),
