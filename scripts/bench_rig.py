@@ -8,8 +8,9 @@ because other load on the machine changes between runs):
   2. the full rig: the same plus the recorder (every rig topic into a bag) and the
      analysis node (dwell detection, averaging predictions, ride metrics; no report).
 Both run the same stepped-sine road; the plant's run summary gives its steps/s. Prints
-both rates, their ratio (target: the full rig keeps >= 80 % of the loop's rate) and
-what the recorder and the analysis counted.
+both rates, their ratio (target: the full rig keeps >= 80 % of the loop's rate; as the
+ratio of the medians and as the median of each interleaved pair's ratio, which cancels
+the slow drifts of a shared machine) and what the recorder and the analysis counted.
 
     source scripts/env.sh && python scripts/bench_rig.py [--steps 20000] [--repeats 3]
 """
@@ -101,8 +102,9 @@ def main() -> int:
         print(f'run {repeat + 1}: closed loop {loops[-1]:6.0f} steps/s, full rig {fulls[-1]:6.0f} steps/s, '
               f'ratio {fulls[-1] / loops[-1]:.0%}; recorder: {full["recorder"]}; analysis: {full["analysis"]}')
     loop, rig = statistics.median(loops), statistics.median(fulls)
+    paired = statistics.median(f / l for f, l in zip(fulls, loops))
     print(f'median of {args.repeats}: closed loop {loop:.0f} steps/s, full rig {rig:.0f} steps/s, '
-          f'full / loop {rig / loop:.0%} (target >= 80 %)')
+          f'full / loop {rig / loop:.0%}; median of the runs\' ratios {paired:.0%} (target >= 80 %)')
     print(f'load average after: {os.getloadavg()[0]:.2f}')
     return 0
 
