@@ -35,7 +35,7 @@ def passive_run(tmp_path_factory):
             'profile': 'stepped_sine', 'stepped_sine.freqs_hz': list(FREQS_HZ),
             'stepped_sine.dwell_s': [DWELL_S], 'stepped_sine.amplitude_m': AMPLITUDE_M, 'min_subscribers': 2})
         plant = NodeProcess('skyhook_plant', 'plant_node', logs / 'plant.log', {
-            'damper_mode': 'passive', 'passive_zeta': 0.15, 'min_state_subscribers': 1,
+            'damper_mode': 'passive', 'passive_zeta': 0.15, 'min_state_subscribers': 1, 'min_clock_subscribers': 2,
             'duration_s': len(FREQS_HZ) * DWELL_S})
         finished = wait_all([road, plant], timeout_s=120.0)
         codes = road.stop(), plant.stop()
@@ -96,7 +96,7 @@ def test_signals_are_consistent_with_state(passive_run):
 def test_bad_parameter_is_refused_with_its_name(tmp_path):
     for params, name in [({'period_s': -0.001}, 'period_s'), ({'m1': 0.0}, 'm1'), ({'mode': 'turbo'}, 'mode'),
                          ({'zeta_min': 0.5}, 'zeta_min'), ({'damper_mode': 'magic'}, 'damper_mode'),
-                         ({'m2': 'heavy'}, 'm2')]:
+                         ({'m2': 'heavy'}, 'm2'), ({'min_clock_subscribers': -1}, 'min_clock_subscribers')]:
         plant = NodeProcess('skyhook_plant', 'plant_node', tmp_path / f'{name}.log', params)
         code = plant.wait(30.0)
         plant.stop()
