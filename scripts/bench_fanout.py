@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_loop import machine  # noqa: E402
+from bench_loop import machine, use_private_domain  # noqa: E402
 
 TOPIC = '/bench/fanout'
 DRAIN_PERIOD_S = 0.02
@@ -106,11 +106,7 @@ def main() -> int:
     parser.add_argument('--period-us', type=float, default=400.0, help='time between publishes, us (default 400)')
     parser.add_argument('--repeats', type=int, default=3, help='interleaved rounds over the subscriber counts')
     args = parser.parse_args()
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    if 'ROS_DOMAIN_ID' not in os.environ:   # a domain of its own (a lock per id), held while it runs
-        from skyhook_analysis.node_processes import BENCHMARK_DOMAIN_IDS, claim_domain_id
-        domain_id, _lock = claim_domain_id(BENCHMARK_DOMAIN_IDS)
-        os.environ['ROS_DOMAIN_ID'] = str(domain_id)
+    _domain_lock = use_private_domain()  # noqa: F841 - held while the benchmark runs
     print(f'machine: {machine()}; load average before: {os.getloadavg()[0]:.2f}')
     costs = {n: [] for n in SUBSCRIBER_COUNTS}
     for repeat in range(args.repeats):

@@ -140,6 +140,20 @@ def closed_loop(steps: int, logs: Path, plant_params: dict) -> dict:
     return json.loads(summary.read_text())
 
 
+def use_private_domain():
+    """Keep discovery on this host and take a benchmark domain id of our own (unless set).
+
+    Returns the id's lock (None if the caller set ROS_DOMAIN_ID); hold it while running.
+    """
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    if 'ROS_DOMAIN_ID' in os.environ:
+        return None
+    from skyhook_analysis.node_processes import BENCHMARK_DOMAIN_IDS, claim_domain_id
+    domain_id, lock = claim_domain_id(BENCHMARK_DOMAIN_IDS)
+    os.environ['ROS_DOMAIN_ID'] = str(domain_id)
+    return lock
+
+
 def machine() -> str:
     cpu = platform.processor() or platform.machine()
     try:
@@ -166,10 +180,7 @@ def main() -> int:
     if args.pong:
         _pong(args.pong)
         return 0
-    if 'ROS_DOMAIN_ID' not in os.environ:   # a domain of its own (a lock per id), held while it runs
-        from skyhook_analysis.node_processes import BENCHMARK_DOMAIN_IDS, claim_domain_id
-        domain_id, _lock = claim_domain_id(BENCHMARK_DOMAIN_IDS)
-        os.environ['ROS_DOMAIN_ID'] = str(domain_id)
+    _domain_lock = use_private_domain()  # noqa: F841 - held while the benchmark runs
     print(f'machine: {machine()}; load average before: {os.getloadavg()[0]:.2f}')
     plant_params = {}
     for item in args.plant:
