@@ -77,12 +77,10 @@ class PlantNode(Node):
             'subscribers of /plant/state to wait for before step 0 (-1: 1 with a controller, 0 passive)'))
         if self._min_state_subscribers < 0:
             self._min_state_subscribers = 0 if config.damper_mode == 'passive' else 1
-        self._min_clock_subscribers = int(declare(
+        self._min_clock_subscribers = int(require_non_negative('min_clock_subscribers', declare(
             self, 'min_clock_subscribers', 0,
             f'subscribers of {CLOCK} to wait for before step 0 (each reader is matched on its own: '
-            f'one that also reads {PLANT_STATE} may still miss the first clocks)'))
-        if self._min_clock_subscribers < 0:
-            raise ParameterError('min_clock_subscribers', self._min_clock_subscribers, 'must be >= 0')
+            f'one that also reads {PLANT_STATE} may still miss the first clocks)')))
         self._realtime_wait_fraction = float(declare(
             self, 'realtime_command_wait', 0.5,
             'realtime only: fraction of the period to wait for the command answering the state, [0, 1)'))
