@@ -189,10 +189,11 @@ class RecordedRig:
 
     def published(self) -> dict[str, int]:
         """What the publishers sent, from the plant's summary and the road's and controller's last log lines."""
-        steps = self.summary()['steps']
+        summary = self.summary()
+        steps = summary['steps']
         road = re.search(r'road done: (\d+) samples published', self.nodes['road'].log_text())
         controller = re.search(r'controller done \(.*\): \d+ states, (\d+) commands', self.nodes['controller'].log_text())
-        return {'/clock': steps + 1, '/plant/state': steps + 1, '/plant/signals': steps,
+        return {'/clock': steps + 1, '/plant/state': steps + 1 + summary['state_resends'], '/plant/signals': steps,
                 '/road/profile': int(road.group(1)) if road else -1,
                 '/damper/command': int(controller.group(1)) if controller else -1}
 
@@ -357,15 +358,23 @@ def check_messages(bag: Path, published: dict[str, int], steps: int) -> list[Che
         checks.append(Check('recorder sequence gaps', gaps == '0', f'lost_messages = {gaps}'))
         stamped = ('/plant/state', '/damper/command')
         counted = dict.fromkeys(stamped, 0)
+        repeated = dict.fromkeys(stamped, 0)
+        previous = dict.fromkeys(stamped, b'')
         gap = dict.fromkeys(stamped, '')
         for message in reader.messages(stamped):   # one pass over the chunks for both topics
-            k = counted[message.topic]
-            if not gap[message.topic] and leading_time_ns(message.data) != k * PERIOD_NS:
-                gap[message.topic] = f'; message {k} is stamped {leading_time_ns(message.data)} ns'
-            counted[message.topic] = k + 1
+            topic = message.topic
+            if message.data == previous[topic]:   # a re-sent first state and its answer
+                repeated[topic] += 1
+                continue
+            previous[topic] = message.data
+            k = counted[topic]
+            if not gap[topic] and leading_time_ns(message.data) != k * PERIOD_NS:
+                gap[topic] = f'; message {k} is stamped {leading_time_ns(message.data)} ns'
+            counted[topic] = k + 1
         for topic in stamped:
             checks.append(Check(f'plant steps vs {topic}', counted[topic] == steps + 1 and not gap[topic],
                                 f'{steps} steps (summary), {counted[topic]} in the bag'
+                                + (f' (+{repeated[topic]} repeated unchanged)' if repeated[topic] else '')
                                 + (gap[topic] or ', stamped k h without a gap')))
     return checks
 

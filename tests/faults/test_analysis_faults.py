@@ -41,7 +41,8 @@ def test_bad_input_on_every_topic_is_rejected_and_the_dwell_is_still_measured_ex
             state_pub.publish(_joint_state(t_ns, ['wheel', 'body'], [x, GAIN * x], [v, GAIN * v]))
             if k % 500 == 250:
                 road_pub.publish(_joint_state(t_ns, ['road'], [math.nan], [0.0]))          # not finite
-                road_pub.publish(_joint_state(t_ns, ['road'], [x], [v]))                   # duplicated stamp
+                road_pub.publish(_joint_state(t_ns, ['road'], [x + 1e-3], [v]))            # duplicated stamp
+                state_pub.publish(_joint_state(t_ns, ['wheel', 'body'], [x, GAIN * x], [v, GAIN * v]))  # repeat
                 road_pub.publish(_joint_state(t_ns - 5_000_000, ['road'], [x], [v]))       # backwards
                 state_pub.publish(_joint_state(t_ns + 1, ['body', 'wheel'], [x, x], [v, v]))   # wrong names
                 state_pub.publish(_joint_state(t_ns + 1, ['wheel', 'body'], [x], [v, v]))      # wrong length
@@ -53,6 +54,8 @@ def test_bad_input_on_every_topic_is_rejected_and_the_dwell_is_still_measured_ex
     report = json.loads((tmp_path / 'analysis.json').read_text())
     assert report['rejected'] == bad
     assert report['received'][ROAD_PROFILE] == 6001 and report['received'][PLANT_STATE] == 6001
+    assert report['repeated'] == {PLANT_STATE: 12}, 'a byte-for-byte repeat is skipped, not rejected'
+    assert int(values[f'repeated {PLANT_STATE}']) == 12
     assert int(values['rejected /road/profile not_finite:position']) == 12
     assert int(values['rejected /road/profile stamp_not_increasing']) == 24
     assert int(values['rejected /plant/state wrong_names']) == 12

@@ -1,6 +1,8 @@
 """The plant under bad input and a silent controller: reject, count, report, carry on."""
 
+import json
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -92,3 +94,49 @@ def test_bad_road_samples_are_rejected_and_the_run_is_not_disturbed(tmp_path):
     assert values['rejected /road/profile wrong_names'] == '1'
     assert values['rejected /road/profile stamp_not_increasing'] == '1'
     assert len(probe.messages[PLANT_STATE]) == 2001
+
+
+class LateMatchingController:
+    """Loses its answer to the first state, as a command writer not yet matched to the plant
+    would; answers the re-sent state twice (its first answer arriving late as well)."""
+
+    def __init__(self):
+        self.publisher = None
+        self.seen_first = False
+
+    def __call__(self, topic, msg):
+        if topic != PLANT_STATE or self.publisher is None:
+            return
+        stamp = stamp_to_ns(msg.header.stamp)
+        if stamp == 0 and not self.seen_first:
+            self.seen_first = True
+            return
+        while self.publisher.get_subscription_count() < 1:   # this writer matched to the plant now
+            time.sleep(0.01)
+        answer = joint_state(['suspension_damper'], stamp, effort=[20.0], velocity=[0.0])
+        for _ in range(2 if stamp == 0 else 1):
+            self.publisher.publish(answer)
+
+
+def test_a_lost_first_answer_gets_the_state_re_sent_not_the_fail_safe(tmp_path):
+    controller = LateMatchingController()
+    with TopicProbe({PLANT_STATE: JointState}, on_message=controller) as probe:
+        controller.publisher = probe.publisher(JointState, DAMPER_COMMAND)
+        road = NodeProcess('skyhook_plant', 'road_node', tmp_path / 'road.log', {
+            'profile': 'harmonic', 'harmonic.freq_hz': 2.0, 'harmonic.duration_s': 0.5})
+        plant = NodeProcess('skyhook_plant', 'plant_node', tmp_path / 'plant.log', {
+            'damper_mode': 'force', 'command_timeout_s': 5.0, 'command_resend_s': 0.3,
+            'summary_file': str(tmp_path / 'summary.json')})
+        assert wait_all([road, plant], timeout_s=90.0), plant.log_text()[-3000:]
+        assert (road.stop(), plant.stop()) == (0, 0), plant.log_text()[-3000:]
+        probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= 502, 5.0)
+    summary = json.loads((tmp_path / 'summary.json').read_text())
+    assert summary['state_resends'] >= 1 and summary['repeated_commands'] >= 1, summary
+    assert (summary['command_timeouts'], summary['fallback_steps'], summary['stale_commands']) == (0, 0, 0)
+    assert summary['steps'] == 500
+    states = probe.messages[PLANT_STATE]
+    resends = summary['state_resends']
+    assert all(m == states[0] for m in states[:1 + resends]), 'the re-sent state is the first one, unchanged'
+    stamps = [stamp_to_ns(m.header.stamp) for m in states[resends:]]
+    assert stamps == [k * 1_000_000 for k in range(501)]
+    assert 'sent it again' in plant.log_text()

@@ -117,6 +117,11 @@ def test_controller_answers_each_good_state_exactly_and_counts_bad_ones(ros_node
             assert stamp_to_ns(cmd.header.stamp) == t
             assert list(cmd.name) == ['suspension_damper']
             assert (cmd.effort[0], cmd.velocity[0]) == reference.step(t, x1, v1, x2, v2)
+            if k == 30:             # the same state again, byte for byte (a plant's re-send): same answer
+                drv.send(t, (x1, x2), (v1, v2))
+                again = drv.command()
+                assert (stamp_to_ns(again.header.stamp), again.effort[0], again.velocity[0]) == \
+                    (t, cmd.effort[0], cmd.velocity[0])
         # sim time back by more than restart_jump_back_s (the 15 ms above was less): a new run
         fresh = ControllerCore(make_law('skyhook_on_off', vehicle), vehicle,
                                DelayConfig(tau_s=0.003, applies_to='command'))
@@ -125,13 +130,14 @@ def test_controller_answers_each_good_state_exactly_and_counts_bad_ones(ros_node
             cmd = drv.command()
             assert stamp_to_ns(cmd.header.stamp) == k * H
             assert (cmd.effort[0], cmd.velocity[0]) == fresh.step(k * H, 0.001 * k, 0.1, 0.0, 0.2 - 0.1 * k)
-        diag = drv.diagnostics(until=lambda v: v['states_received'] == '45')
+        diag = drv.diagnostics(until=lambda v: v['states_received'] == '46')
         assert proc.stop() == 0, proc.log_text()
     rejected = '/plant/state'
     assert diag[f'rejected {rejected} not_finite'] == '2' and diag[f'rejected {rejected} wrong_names'] == '1'
     assert diag[f'rejected {rejected} wrong_length:position'] == '1'
     assert diag[f'rejected {rejected} stamp_not_increasing'] == '2' and diag['states_rejected'] == '6'
-    assert diag['commands_sent'] == '39' and diag['initial_commands_sent'] == '6' and diag['restarts'] == '1'
+    assert diag['commands_sent'] == '40' and diag['initial_commands_sent'] == '6' and diag['restarts'] == '1'
+    assert diag['states_repeated'] == '1'
     assert diag['tau_effective_s'] == '0.003' and diag['queue_depth'] == '3'
 
 

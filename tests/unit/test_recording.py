@@ -132,6 +132,16 @@ def test_missing_step_inside_the_common_range_is_a_mismatch_outside_is_not():
     assert (result.only_expected, result.only_actual) == (3, 0)   # steps 0, 1 and 9
 
 
+def test_a_command_repeated_unchanged_is_listed_one_changed_fails():
+    run = commands([(1.0, 0.1), (2.0, 0.2), (3.0, 0.3)])
+    repeated = compare_commands(run, [run[0], run[0], *run[1:]])
+    assert repeated.ok and (repeated.repeats, repeated.duplicates) == (1, 0)
+    assert '1 commands repeated unchanged' in repeated.summary()
+    changed = compare_commands(run, [run[0], Command(run[0].stamp_ns, (1.5, 0.1)), *run[1:]])
+    assert not changed.ok and changed.duplicates == 1
+    assert 'more than once with different values' in changed.summary()
+
+
 def test_nothing_in_common_is_not_ok():
     result = compare_commands(commands([(1.0, 0.0)]), commands([(1.0, 0.0)], start=5))
     assert not result.ok and result.compared == 0

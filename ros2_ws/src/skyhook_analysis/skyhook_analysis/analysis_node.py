@@ -121,6 +121,8 @@ class AnalysisNode(Node):
                        for topic, (names, fields, counts) in INPUT_LAYOUTS.items()}
         self._last_stamp = dict.fromkeys(self._wires, -1)
         self._received = dict.fromkeys(self._wires, 0)
+        self._last_raw = dict.fromkeys(self._wires, b'')
+        self._repeated = dict.fromkeys(self._wires, 0)
         self._rejects = RejectCounter()
         self._config: RigConfiguration | None = None
         self._predictions: Predictions | None = None
@@ -220,15 +222,24 @@ class AnalysisNode(Node):
                                    f'stamp {stamp_ns} ns); {self._rejects.total} rejected so far')
 
     def _parse(self, topic: str, raw: bytes):
-        """(stamp_ns, values...) of a valid, in-order message, else None (counted)."""
+        """(stamp_ns, values...) of a valid, in-order message, else None (counted).
+
+        A message that comes again unchanged (the plant re-sends its first state when no
+        command answered it, and the controller answers it again) is counted as repeated
+        and skipped, not rejected.
+        """
         wire, names = self._wires[topic]
         values, problem = decode_joint_state(wire, raw, names)
         if problem is None and values[0] <= self._last_stamp[topic]:
+            if raw == self._last_raw[topic]:
+                self._repeated[topic] += 1
+                return None
             problem = 'stamp_not_increasing'
         if problem is not None:
             self._reject(topic, problem, values[0])
             return None
         self._last_stamp[topic] = values[0]
+        self._last_raw[topic] = raw
         self._received[topic] += 1
         return values
 
@@ -321,6 +332,7 @@ class AnalysisNode(Node):
                   ('realized_delay_s', f'{self._delay.realized_delay_s:.6f}'),
                   ('buffered_samples', a.buffered_samples if a else sum(map(len, self._pending.values())))]
         values += [(f'received {t}', n) for t, n in self._received.items()]
+        values += [(f'repeated {t}', n) for t, n in self._repeated.items() if n]
         return values + self._rejects.as_key_values()
 
     def _publish_diagnostics(self) -> None:
@@ -371,7 +383,8 @@ class AnalysisNode(Node):
             report = write_report(Path(self._report_dir), self._config, self._results,
                                   self._analyzer.ride_summary(), self._delay, self.settings,
                                   offline_reference=self._offline_reference,
-                                  received=dict(self._received), rejected=self._rejects.total,
+                                  received=dict(self._received),
+                                  repeated={t: n for t, n in self._repeated.items() if n}, rejected=self._rejects.total,
                                   node_status=self.node_status)
             self.get_logger().info(f'report: {report}')
         return 0

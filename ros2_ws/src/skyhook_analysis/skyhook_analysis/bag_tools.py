@@ -53,7 +53,9 @@ class ComparisonResult:
             command is missing or the value vectors differ in length).
         only_expected, only_actual: commands outside the common stamp range (not
             compared, e.g. a replay with start/stop offsets).
-        duplicates: stamps that occur more than once in a run.
+        duplicates: stamps that occur again in a run with different values.
+        repeats: commands that come again with the same stamp and values (a controller
+            answering a re-sent state): listed, not a failure.
     """
 
     compared: int
@@ -62,6 +64,7 @@ class ComparisonResult:
     only_expected: int = 0
     only_actual: int = 0
     duplicates: int = 0
+    repeats: int = 0
 
     @property
     def ok(self) -> bool:
@@ -76,7 +79,9 @@ class ComparisonResult:
             lines.append(f'first mismatch at stamp {m.stamp_ns / NS_PER_S:.9f} s ({m.stamp_ns} ns): '
                          f'expected {_fmt(m.expected)}, actual {_fmt(m.actual)}')
         if self.duplicates:
-            lines.append(f'{self.duplicates} stamps occur more than once')
+            lines.append(f'{self.duplicates} stamps occur more than once with different values')
+        if self.repeats:
+            lines.append(f'{self.repeats} commands repeated unchanged (answers to a re-sent state)')
         if self.only_expected or self.only_actual:
             lines.append(f'outside the common stamp range (not compared): {self.only_expected} expected, '
                          f'{self.only_actual} actual')
@@ -102,10 +107,10 @@ def compare_commands(expected: Iterable[Command], actual: Iterable[Command],
     """
     if not (tolerance >= 0):
         raise ValueError(f'tolerance {tolerance} must be >= 0')
-    exp, dup_e = _by_stamp(expected)
-    act, dup_a = _by_stamp(actual)
+    exp, dup_e, rep_e = _by_stamp(expected)
+    act, dup_a, rep_a = _by_stamp(actual)
     if not exp or not act:
-        return ComparisonResult(0, (), 0.0, len(exp), len(act), dup_e + dup_a)
+        return ComparisonResult(0, (), 0.0, len(exp), len(act), dup_e + dup_a, rep_e + rep_a)
     lo = max(min(exp), min(act))
     hi = min(max(exp), max(act))
     mismatches = []
@@ -128,17 +133,21 @@ def compare_commands(expected: Iterable[Command], actual: Iterable[Command],
             mismatches.append(Mismatch(stamp, e, a, diff))
     only_e = sum(1 for s in exp if not lo <= s <= hi)
     only_a = sum(1 for s in act if not lo <= s <= hi)
-    return ComparisonResult(compared, tuple(mismatches), max_diff, only_e, only_a, dup_e + dup_a)
+    return ComparisonResult(compared, tuple(mismatches), max_diff, only_e, only_a, dup_e + dup_a, rep_e + rep_a)
 
 
-def _by_stamp(commands: Iterable[Command]) -> tuple[dict[int, tuple[float, ...]], int]:
+def _by_stamp(commands: Iterable[Command]) -> tuple[dict[int, tuple[float, ...]], int, int]:
+    """Commands by stamp, the stamps that came again changed, and those repeated unchanged."""
     out: dict[int, tuple[float, ...]] = {}
-    duplicates = 0
+    duplicates = repeats = 0
     for c in commands:
         if c.stamp_ns in out:
+            if out[c.stamp_ns] == c.values:
+                repeats += 1
+                continue
             duplicates += 1
         out[c.stamp_ns] = c.values
-    return out, duplicates
+    return out, duplicates, repeats
 
 
 def read_commands(bag_path: str, topic: str = rig.DAMPER_COMMAND) -> list[Command]:

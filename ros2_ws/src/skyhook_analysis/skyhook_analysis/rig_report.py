@@ -93,7 +93,7 @@ def run_warnings(node_status: dict) -> list[str]:
 
 
 def write_report(out: Path, config: RigConfiguration, results, ride, delay, settings, offline_reference=True,
-                 received=None, rejected: int = 0, node_status: dict | None = None) -> Path:
+                 received=None, rejected: int = 0, node_status: dict | None = None, repeated=None) -> Path:
     """Write report.md, transmissibility.csv, transmissibility.png and analysis.json into `out`.
 
     Args:
@@ -105,6 +105,7 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
         settings: the AnalysisSettings used.
         offline_reference: also run the offline numerics at the measured frequencies.
         received, rejected: message counts per topic, rejected messages.
+        repeated: messages per topic that came again byte for byte and were skipped.
         node_status: the plant's and controller's last diagnostics {status name: {key: value}}.
     Returns:
         The report's path.
@@ -145,7 +146,7 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
         'delay': {'configured_s': config.tau_s, 'effective_s': config.effective_tau_s,
                   'realized_s': delay.realized_delay_s, 'spread_s': delay.spread_s,
                   'matched_commands': len(delay.lags_ns)},
-        'received': received or {}, 'rejected': rejected, 'node_status': node_status or {},
+        'received': received or {}, 'repeated': repeated or {}, 'rejected': rejected, 'node_status': node_status or {},
         'warnings': run_warnings(node_status or {})}, indent=1, default=_json_value), encoding='utf-8')
 
     lines = ['# skyhook rig: live analysis', '', f'**{label}**', '']
@@ -193,6 +194,9 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
               '## Messages', '', '| topic | received |', '|---|---:|']
     lines += [f'| `{topic}` | {count} |' for topic, count in (received or {}).items()]
     lines += ['', f'Rejected input messages: {rejected}.']
+    if repeated:
+        lines += ['', 'Repeated unchanged and skipped (a re-sent first state and its second answer): '
+                  + ', '.join(f'`{topic}` {count}' for topic, count in repeated.items()) + '.']
     report = out / 'report.md'
     report.write_text('\n'.join(lines) + '\n', encoding='utf-8')
     return report

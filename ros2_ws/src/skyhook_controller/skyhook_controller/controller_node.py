@@ -6,7 +6,8 @@ rig's loop costs one round trip per control step), reads the states and writes t
 commands in serialized form (wire.py: no message objects per step), and publishes
 throttled /diagnostics. When several states are waiting (the plant in `realtime`
 mode, controller behind), all go through the core so the delay line stays exact, and
-only the newest is answered.
+only the newest is answered. A state that comes again unchanged (the plant re-sends its
+first state when no answer came) gets the same answer again, without a second step.
 
     ros2 run skyhook_controller controller_node --ros-args -p law:=skyhook_on_off -p tau_s:=0.01
 """
@@ -109,7 +110,10 @@ class ControllerNode(Node):
         self.received = 0
         self.sent = 0
         self.superseded = 0
+        self.repeated = 0
         self.restarts = 0
+        self.last_raw = None                # the last state run through the core, and its answer
+        self.last_answer = None
         self.clock_ns = None
         self.age_last_s = math.nan
         self.age_max_s = 0.0
@@ -169,13 +173,19 @@ class ControllerNode(Node):
         if total - total != 0.0:
             return self.reject('not_finite', stamp_ns, state)
         try:
-            return (stamp_ns, *self.core.step(stamp_ns, x1, v1, x2, v2))
+            answer = (stamp_ns, *self.core.step(stamp_ns, x1, v1, x2, v2))
         except StampOrderError:
             last = self.core.last_stamp_ns
+            if stamp_ns == last and raw == self.last_raw:
+                self.repeated += 1          # the plant re-sent a state: the same answer again
+                return self.last_answer
             if stamp_ns >= last - self.restart_jump_ns:
                 return self.reject('stamp_not_increasing', stamp_ns, state)
-        self.restart(stamp_ns, last)
-        return (stamp_ns, *self.core.step(stamp_ns, x1, v1, x2, v2))
+            self.restart(stamp_ns, last)
+            answer = (stamp_ns, *self.core.step(stamp_ns, x1, v1, x2, v2))
+        self.last_raw = raw
+        self.last_answer = answer
+        return answer
 
     def restart(self, stamp_ns: int, last_ns: int) -> None:
         """Sim time jumped back by more than restart_jump_back_s: a new run (plant restarted, replay)."""
@@ -242,6 +252,7 @@ class ControllerNode(Node):
             ('command_subscribers', self.command_pub.get_subscription_count()),
             ('initial_commands_sent', self.core.initial_commands),
             ('states_superseded', self.superseded),
+            ('states_repeated', self.repeated),
             ('restarts', self.restarts),
             ('states_rejected', self.rejects.total),
             ('injected_drops', self.core.queue.dropped),

@@ -62,6 +62,10 @@ class PlantNode(Node):
         self._publish_signals = bool(declare(self, 'publish_signals', True, 'publish /plant/signals every step'))
         self._command_timeout_s = require_positive('command_timeout_s', declare(
             self, 'command_timeout_s', 1.0, 'wall time to wait for a command before falling back, s (> 0)'))
+        self._command_resend_s = require_non_negative('command_resend_s', declare(
+            self, 'command_resend_s', 0.5,
+            'lockstep: re-send the first state after this wall time without an answer, s (0 = never); '
+            'a controller\'s command writer can match this plant after the plant matched it'))
         self._on_command_timeout = declare(self, 'on_command_timeout', 'fallback',
                                            'fallback (carry on with fallback_zeta) | stop (exit with code 3)')
         if self._on_command_timeout not in ON_COMMAND_TIMEOUT:
@@ -122,7 +126,10 @@ class PlantNode(Node):
         self._fallback = False
         self._controller_seen_in_fallback = False
         self._counts = {'command_timeouts': 0, 'stale_commands': 0, 'fallback_steps': 0, 'late_commands': 0,
-                        'missing_commands': 0, 'overruns': 0, 'road_underruns': 0}
+                        'missing_commands': 0, 'overruns': 0, 'road_underruns': 0, 'state_resends': 0,
+                        'repeated_commands': 0}
+        self._state_bytes = b''          # the last /plant/state sent, for a re-send
+        self._answered_ns = None         # stamp of the last command taken, None before the first
         self._jitter = LatenessHistogram()
         self._end_reason = ''
         self.get_logger().info(
@@ -292,9 +299,16 @@ class PlantNode(Node):
     # ---- commands ---------------------------------------------------------------
 
     def _await_command(self, t_ns: int):
-        """Lockstep: the damper hold answering state t_ns (or the fallback hold)."""
+        """Lockstep: the damper hold answering state t_ns (or the fallback hold).
+
+        Until the first command has come, the state is re-sent every command_resend_s:
+        DDS matches each writer with each reader on its own, so the plant can see the
+        controller's command writer before that writer sees the plant's reader, and a
+        command written in between never arrives. The controller answers a re-sent
+        (identical) state again; an answer that comes twice is counted and dropped.
+        """
         core = self._core
-        deadline = None
+        deadline = resend_at = None
         while True:
             msg = self._command_reader.take(self._command_sub)
             if msg is None:
@@ -305,7 +319,12 @@ class PlantNode(Node):
                 now = time.monotonic()
                 if deadline is None:
                     deadline = now + self._command_timeout_s
-                elif now >= deadline:
+                    if self._answered_ns is None and self._command_resend_s > 0:
+                        resend_at = now + self._command_resend_s
+                elif resend_at is not None and now >= resend_at and now < deadline:
+                    self._resend_state(t_ns)
+                    resend_at = now + self._command_resend_s
+                if now >= deadline:
                     self._enter_fallback(t_ns)
                     if self._on_command_timeout == 'stop':
                         self._end_reason = 'command timeout'
@@ -313,7 +332,8 @@ class PlantNode(Node):
                     return core.damper_hold(None, None, fallback=True)
                 if self._stop:
                     return None
-                self._command_reader.wait(min(POLL_S, deadline - now))
+                self._command_reader.wait(max(0.0, min(POLL_S, deadline - now,
+                                                       (resend_at or deadline) - now)))
                 continue
             command = self._check_command(msg)
             if command is None:
@@ -322,8 +342,11 @@ class PlantNode(Node):
             if stamp == t_ns:
                 if self._fallback:
                     self._leave_fallback(t_ns)
+                self._answered_ns = t_ns
                 return core.damper_hold(force, vr)
-            if stamp < t_ns:
+            if stamp == self._answered_ns:
+                self._counts['repeated_commands'] += 1
+            elif stamp < t_ns:
                 self._counts['stale_commands'] += 1
                 self._controller_seen_in_fallback = self._fallback
             else:
@@ -360,6 +383,13 @@ class PlantNode(Node):
         self._reject(DAMPER_COMMAND, problem, command[0])
         return None
 
+    def _resend_state(self, t_ns: int) -> None:
+        self._state_pub.publish(self._state_bytes)
+        self._counts['state_resends'] += 1
+        self.get_logger().warn(
+            f'no answer to the state at t = {t_ns * 1e-9:.6f} s after command_resend_s = {self._command_resend_s} s: '
+            f'sent it again (the controller\'s command writer may not have matched this plant yet)')
+
     def _enter_fallback(self, t_ns: int) -> None:
         self._fallback = True
         self._controller_seen_in_fallback = False
@@ -383,7 +413,8 @@ class PlantNode(Node):
             self._clock_ns = t_ns
             self._clock_pub.publish(self._clock_wire.encode(t_ns))
         x1, v1, x2, v2 = core.state
-        self._state_pub.publish(self._state_wire.encode(t_ns, x1, x2, v1, v2))
+        self._state_bytes = self._state_wire.encode(t_ns, x1, x2, v1, v2)
+        self._state_pub.publish(self._state_bytes)
         self._publish_pending_signals()
 
     def _publish_pending_signals(self) -> None:
