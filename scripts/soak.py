@@ -144,7 +144,8 @@ class RecordedRig:
             'road': {'ros__parameters': {'min_subscribers': 2, 'use_sim_time': True, 'stepped_sine': {
                 'freqs_hz': [float(f) for f in freqs], 'dwell_s': dwell_s}}},
             'controller': {'ros__parameters': {
-                'use_sim_time': True, 'tau_s': float(setup.tau_s), 'delay_applies_to': 'relative_velocity'}}}))
+                'use_sim_time': True, 'tau_s': float(setup.tau_s), 'delay_applies_to': 'relative_velocity',
+                'min_command_subscribers': 2}}}))
         return path
 
     def _wait_ready(self, timeout_s: float) -> None:

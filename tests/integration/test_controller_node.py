@@ -142,7 +142,8 @@ def test_controller_answers_each_good_state_exactly_and_counts_bad_ones(ros_node
 
 
 @pytest.mark.parametrize('param, value', [('tau_s', -0.01), ('delay_applies_to', 'force'), ('law', 'nope'),
-                                          ('zeta_min', 0.5), ('m2', 'heavy'), ('hybrid_alpha', 2.0)])
+                                          ('zeta_min', 0.5), ('m2', 'heavy'), ('hybrid_alpha', 2.0),
+                                          ('min_command_subscribers', -1), ('command_match_timeout_s', 0.0)])
 def test_invalid_parameters_exit_non_zero_with_one_line(param, value, tmp_path):
     params = {param: value}
     if param == 'hybrid_alpha':
@@ -153,6 +154,38 @@ def test_invalid_parameters_exit_non_zero_with_one_line(param, value, tmp_path):
     assert code == 2
     lines = [line for line in proc.log_text().splitlines() if line.strip()]
     assert len(lines) == 1 and f"parameter '{param}'" in lines[0]
+
+
+def test_first_command_waits_until_its_writer_has_matched_min_command_subscribers(ros_node, tmp_path):
+    params = {'min_command_subscribers': 2, 'tau_s': 0.0}
+    with NodeProcess('skyhook_controller', 'controller_node', tmp_path / 'controller.log', params) as proc:
+        drv = StateDriver(ros_node)
+        drv.wait_connected()
+        drv.send(0, (0.0, 0.0), (0.1, -0.1))
+        with pytest.raises(TimeoutError):
+            drv.command(timeout_s=1.0)      # one reader matched of two: state 0 is not answered yet
+        second = ros_node.create_subscription(JointState, topics.DAMPER_COMMAND, ignore, rig_qos())
+        reader = DirectReader(ros_node, [second])
+        assert stamp_to_ns(drv.command().header.stamp) == 0
+        deadline = time.monotonic() + 5.0
+        while (late := reader.take(second)) is None and time.monotonic() < deadline:
+            reader.wait(0.05)
+        assert late is not None and stamp_to_ns(late.header.stamp) == 0, 'the reader that came last has it too'
+        drv.send(H, (0.0, 0.0), (0.1, -0.1))
+        assert stamp_to_ns(drv.command().header.stamp) == H
+        assert proc.stop() == 0
+    assert 'sending anyway' not in proc.log_text()
+
+
+def test_first_command_goes_out_anyway_after_command_match_timeout_s(ros_node, tmp_path):
+    params = {'min_command_subscribers': 3, 'command_match_timeout_s': 0.5}
+    with NodeProcess('skyhook_controller', 'controller_node', tmp_path / 'controller.log', params) as proc:
+        drv = StateDriver(ros_node)
+        drv.wait_connected()
+        drv.send(0, (0.0, 0.0), (0.1, -0.1))
+        assert stamp_to_ns(drv.command(timeout_s=5.0).header.stamp) == 0
+        assert proc.stop() == 0
+    assert '1 of min_command_subscribers = 3 readers of /damper/command matched' in proc.log_text()
 
 
 @pytest.mark.parametrize('measure_state_age, clock_subscriptions', [(False, 0), (True, 1)])

@@ -126,3 +126,22 @@ def test_realtime_mode_keeps_the_grid_and_reports_its_timing(tmp_path):
     assert {'jitter_p50_s', 'jitter_p99_s', 'jitter_max_s', 'overruns'} <= set(result)
     stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in probe.messages[PLANT_STATE]]
     assert stamps == [k * 1_000_000 for k in range(2001)]
+
+
+def test_plant_announces_its_parameters_again_at_the_end_of_a_run(tmp_path):
+    """A run shorter than service discovery still leaves the analysis the plant's parameters."""
+    from rcl_interfaces.msg import ParameterEvent
+    from rclpy.parameter import parameter_value_to_python
+    with TopicProbe({PLANT_STATE: JointState, '/parameter_events': ParameterEvent}) as probe:
+        road = NodeProcess('skyhook_plant', 'road_node', tmp_path / 'road.log', {
+            'profile': 'harmonic', 'harmonic.freq_hz': 1.3, 'harmonic.duration_s': 0.5})
+        plant = NodeProcess('skyhook_plant', 'plant_node', tmp_path / 'plant.log', {
+            'damper_mode': 'passive', 'passive_zeta': 0.2, 'min_state_subscribers': 1})
+        assert wait_all([plant], timeout_s=60.0), plant.log_text()[-2000:]
+        assert (plant.stop(), road.stop()) == (0, 0), plant.log_text()[-2000:]
+        probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= 501, 5.0)
+        events = [e for e in probe.messages['/parameter_events'] if e.node == '/plant' and e.changed_parameters]
+    assert events, 'no re-announcement from /plant'
+    values = {p.name: parameter_value_to_python(p.value) for p in events[-1].changed_parameters}
+    assert values['damper_mode'] == 'passive' and values['passive_zeta'] == 0.2 and values['m2'] == 240.0
+    assert {'period_s', 'substeps', 'zeta_max', 'use_sim_time'} <= set(values)

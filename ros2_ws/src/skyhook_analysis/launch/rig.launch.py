@@ -64,6 +64,7 @@ def _nodes(context):
     # The plant and the road wait for their subscribers: analysis, controller, recorder.
     overrides['plant']['min_state_subscribers'] = 1 + (applies_to is not None) + record
     overrides['road']['min_subscribers'] = 2 + record
+    overrides['controller']['min_command_subscribers'] = 2 + record   # plant, analysis, recorder
     if record:
         overrides['recorder'] = {'use_sim_time': True, 'output': os.path.abspath(arg['bag'])}
     if arg['freqs_hz']:

@@ -278,6 +278,8 @@ def run(args) -> int:
     # Subscribers the plant and the road wait for: the analysis, the controller, the recorder.
     params['plant'].setdefault('min_state_subscribers', 1 + with_controller + record)
     params['road'].setdefault('min_subscribers', 2 + record)
+    if with_controller:   # readers of its commands: the plant, the analysis, the recorder
+        params['controller'].setdefault('min_command_subscribers', 2 + record)
 
     out = args.out
     out.mkdir(parents=True, exist_ok=True)

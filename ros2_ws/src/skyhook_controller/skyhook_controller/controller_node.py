@@ -26,8 +26,8 @@ from sensor_msgs.msg import JointState
 
 from skyhook_plant import topics
 from skyhook_plant.messages import RejectCounter, joint_state_problem
-from skyhook_plant.node_support import (OK, WARN, DiagnosticsPublisher, PeerWatch, declare, declare_vehicle,
-                                        drop_time_source_subscription, run_node)
+from skyhook_plant.node_support import (OK, WARN, DiagnosticsPublisher, ParameterAnnouncer, PeerWatch, declare,
+                                        declare_vehicle, drop_time_source_subscription, run_node)
 from skyhook_plant.quarter_car import ParameterError, require_non_negative, require_positive
 from skyhook_plant.ros_io import DirectReader, ServiceResponder, ignore, rig_qos
 from skyhook_plant.wire import joint_state_template
@@ -75,6 +75,14 @@ class ControllerNode(Node):
         self.restart_jump_ns = round(require_positive('restart_jump_back_s', declare(
             self, 'restart_jump_back_s', 1.0,
             'a state stamped more than this before the previous one starts a new run, s (> 0)')) * 1e9)
+        self.min_command_subscribers = int(require_non_negative('min_command_subscribers', declare(
+            self, 'min_command_subscribers', 1,
+            f'readers of {topics.DAMPER_COMMAND} to be matched before the first command of a run (the plant, '
+            f'and the recorder and analysis when they run; >= 0)')))
+        self.command_match_timeout_s = require_positive('command_match_timeout_s', declare(
+            self, 'command_match_timeout_s', 10.0,
+            'wall time to wait for min_command_subscribers before sending anyway, s (> 0)'))
+        self.first_command_of_run = True
         diagnostics_period_s = require_positive('diagnostics_period_s', declare(
             self, 'diagnostics_period_s', 1.0, 'wall time between /diagnostics messages, s (> 0)'))
         self.core = ControllerCore(self.law, self.vehicle, self.delay)
@@ -85,6 +93,7 @@ class ControllerNode(Node):
         self.command_pub = self.create_publisher(JointState, topics.DAMPER_COMMAND, rig_qos())
         self.diagnostics_pub = DiagnosticsPublisher(self, 'skyhook_controller: controller', diagnostics_period_s)
         self.service_responder = ServiceResponder(self)
+        self.parameter_announcer = ParameterAnnouncer(self)
         measure_age = declare(self, 'measure_state_age', False,
                               'subscribe /clock and report the age of the answered states (realtime plant mode)')
         if not isinstance(measure_age, bool):
@@ -191,6 +200,7 @@ class ControllerNode(Node):
         """Sim time jumped back by more than restart_jump_back_s: a new run (plant restarted, replay)."""
         self.restarts += 1
         self.core.reset()
+        self.first_command_of_run = True
         self.get_logger().warning(
             f'state stamp jumped back from {last_ns * 1e-9:.6f} s to {stamp_ns * 1e-9:.6f} s: new run, law and '
             f'delay queue restarted (initial command until the queue has filled again)')
@@ -215,10 +225,31 @@ class ControllerNode(Node):
 
     def publish_command(self, stamp_ns: int, force_n: float, vr_mps: float) -> None:
         """Publish (F, vr) stamped with the answered state's stamp."""
+        if self.first_command_of_run:
+            self.first_command_of_run = False
+            self.wait_for_command_readers()
+            self.parameter_announcer.announce()   # for the analysis (see ParameterAnnouncer)
         self.command_pub.publish(self.command_wire.encode(stamp_ns, force_n, vr_mps))
         self.sent += 1
         if self.clock_sub is not None and not self.sent & AGE_SAMPLE_MASK:
             self._measure_age(stamp_ns)
+
+    def wait_for_command_readers(self) -> None:
+        """Before a run's first command: wait until min_command_subscribers readers are matched.
+
+        DDS matches each writer with each reader on its own: a reader that already sees
+        this writer (the plant, a recorder) may not yet be matched by it, and what the
+        writer sends before that match never reaches the reader.
+        """
+        deadline = time.monotonic() + self.command_match_timeout_s
+        while (matched := self.command_pub.get_subscription_count()) < self.min_command_subscribers:
+            if self._stop or time.monotonic() > deadline:
+                self.get_logger().warning(
+                    f'{matched} of min_command_subscribers = {self.min_command_subscribers} readers of '
+                    f'{topics.DAMPER_COMMAND} matched after command_match_timeout_s = '
+                    f'{self.command_match_timeout_s} s: sending anyway')
+                return
+            time.sleep(0.005)
 
     def _measure_age(self, stamp_ns: int) -> None:
         """Age of the state just answered: newest /clock minus its stamp, s (realtime runs).

@@ -13,7 +13,8 @@ import time
 import rclpy
 from rclpy.duration import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor, ParameterEvent
+from rclpy.qos import qos_profile_parameter_events
 from rclpy.signals import SignalHandlerOptions
 
 from .quarter_car import ParameterError, QuarterCarParams
@@ -59,6 +60,29 @@ def drop_time_source_subscription(node) -> None:
     if time_source._clock_sub is not None:
         node.destroy_subscription(time_source._clock_sub)
         time_source._clock_sub = None
+
+
+class ParameterAnnouncer:
+    """Re-announces a node's parameters on /parameter_events (as changed, same values).
+
+    A node announces each parameter once, as it declares it, at start-up: a reader whose
+    match with the node's /parameter_events writer came later (DDS matches each pair on
+    its own) missed that, and the node's parameter services take seconds to be
+    discovered. The analysis node reads the rig's parameters either way; announcing them
+    again once the run has started and at its end lets it have them after a run shorter
+    than service discovery.
+    """
+
+    def __init__(self, node):
+        self._node = node
+        self.publisher = node.create_publisher(ParameterEvent, '/parameter_events', qos_profile_parameter_events)
+
+    def announce(self) -> None:
+        node = self._node
+        event = ParameterEvent(node=node.get_fully_qualified_name(), stamp=node.get_clock().now().to_msg())
+        event.changed_parameters = [parameter.to_parameter_msg()
+                                    for _, parameter in sorted(node.get_parameters_by_prefix('').items())]
+        self.publisher.publish(event)
 
 
 def declare(node, name: str, default, description: str):

@@ -17,8 +17,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from .messages import RejectCounter
-from .node_support import (ERROR, EXIT_RUNTIME_FAILURE, OK, WARN, DiagnosticsPublisher, declare, declare_vehicle,
-                           flush_publishers, run_node)
+from .node_support import (ERROR, EXIT_RUNTIME_FAILURE, OK, WARN, DiagnosticsPublisher, ParameterAnnouncer, declare,
+                           declare_vehicle, flush_publishers, run_node)
 from .plant_core import PlantConfig, PlantCore, RoadSampleBuffer
 from .quarter_car import ParameterError, require_non_negative, require_positive
 from .ros_io import DirectReader, ServiceResponder, decode_joint_state, ignore, rig_qos
@@ -110,6 +110,7 @@ class PlantNode(Node):
         self._command_reader = DirectReader(self, [self._command_sub])
         self._diagnostics = DiagnosticsPublisher(self, 'skyhook_plant: plant')
         self._service_responder = ServiceResponder(self)
+        self._parameter_announcer = ParameterAnnouncer(self)
 
         # Per-step messages go in and out as bytes (wire.py): no message objects per step.
         self._clock_wire = ClockWire(serialize_message(Clock()))
@@ -142,6 +143,7 @@ class PlantNode(Node):
         """Run until the duration, the end of the road, a stop signal or a failure."""
         if not self._wait_for_graph():
             return EXIT_RUNTIME_FAILURE
+        self._parameter_announcer.announce()      # for the analysis (see ParameterAnnouncer)
         wall_start = time.monotonic()
         end_ns = round(self._duration_s * 1e9) if self._duration_s > 0 else None
         status = self._run_realtime(end_ns) if self._mode == 'realtime' else self._run_lockstep(end_ns)
@@ -473,7 +475,9 @@ class PlantNode(Node):
                            jitter_max_s=self._jitter.max_s)
         self._publish_pending_signals()
         self._publish_diagnostics()
-        flush_publishers([self._clock_pub, self._state_pub, self._signals_pub, self._diagnostics.publisher])
+        self._parameter_announcer.announce()
+        flush_publishers([self._clock_pub, self._state_pub, self._signals_pub, self._diagnostics.publisher,
+                          self._parameter_announcer.publisher])
         self.get_logger().info(f'plant done ({self._end_reason}): {core.step_index} steps, {sim_s:.3f} s sim in '
                                f'{wall_s:.2f} s wall; summary {json.dumps(summary)}')
         if self._summary_file:
