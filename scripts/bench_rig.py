@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import statistics
 import sys
 import tempfile
@@ -43,26 +44,33 @@ def run_rig(steps: int, logs: Path, observers=()) -> dict:
 
     summary = logs / 'plant_summary.json'
     duration_s = steps / 1000.0
-    procs = []
     readers = 1 + len(observers)     # of /plant/state and /road/profile: the controller or plant, observers
+    # The launcher's start order: observers and controller; once the recorder's subscription
+    # has matched the controller's writer (its ready file), road and plant.
+    recorder = analysis = None
+    procs = []
     if 'recorder' in observers:
         ready = logs / 'recorder.ready'
-        procs.append(NodeProcess('skyhook_analysis', 'recorder', logs / 'recorder.log',
-                                 {'output': str(logs / 'bag'), 'use_sim_time': True, 'ready_file': str(ready)}))
+        recorder = NodeProcess('skyhook_analysis', 'recorder', logs / 'recorder.log',
+                               {'output': str(logs / 'bag'), 'use_sim_time': True, 'ready_file': str(ready),
+                                'ready_topics': ['/damper/command']})
+        procs.append(recorder)
+    if 'analysis' in observers:
+        analysis = NodeProcess('skyhook_analysis', 'analysis_node', logs / 'analysis.log',
+                               {'use_sim_time': True, 'report_dir': ''})
+        procs.append(analysis)
+    procs.append(NodeProcess('skyhook_controller', 'controller_node', logs / 'controller.log',
+                             {'law': 'skyhook_on_off', 'tau_s': 0.01, 'delay_applies_to': 'relative_velocity',
+                              'use_sim_time': True, 'min_command_subscribers': readers}))
+    if recorder is not None:
         deadline = time.monotonic() + 60.0
         while not ready.exists():
-            if time.monotonic() > deadline or procs[0].returncode is not None:
-                raise RuntimeError('recorder did not get ready:\n' + procs[0].log_text()[-2000:])
+            if time.monotonic() > deadline or recorder.returncode is not None:
+                for proc in procs:
+                    proc.stop()
+                raise RuntimeError('recorder did not get ready:\n' + recorder.log_text()[-2000:])
             time.sleep(0.05)
-    if 'analysis' in observers:
-        procs.append(NodeProcess('skyhook_analysis', 'analysis_node', logs / 'analysis.log',
-                                 {'use_sim_time': True, 'report_dir': ''}))
-    analysis = procs[-1] if 'analysis' in observers else None
-    recorder = procs[0] if 'recorder' in observers else None
     procs += [
-        NodeProcess('skyhook_controller', 'controller_node', logs / 'controller.log',
-                    {'law': 'skyhook_on_off', 'tau_s': 0.01, 'delay_applies_to': 'relative_velocity',
-                     'use_sim_time': True, 'min_command_subscribers': readers}),
         NodeProcess('skyhook_plant', 'road_node', logs / 'road.log',
                     {'profile': 'stepped_sine', 'stepped_sine.freqs_hz': FREQS_HZ,
                      'stepped_sine.dwell_s': [duration_s / len(FREQS_HZ)], 'min_subscribers': readers}),
@@ -83,11 +91,22 @@ def run_rig(steps: int, logs: Path, observers=()) -> dict:
     result = json.loads(summary.read_text())
     if recorder is not None:
         closed = [line for line in recorder.log_text().splitlines() if 'closed:' in line]
-        result['recorder'] = closed[-1].split('closed:', 1)[1].strip()[:120] if closed else 'no close line'
+        result['recorder'] = _per_step_counts(closed[-1]) if closed else 'no close line'
     if analysis is not None:
         done = [line for line in analysis.log_text().splitlines() if 'analysis done' in line]
         result['analysis'] = done[-1].split('analysis done', 1)[1].strip() if done else 'no done line'
     return result
+
+
+PER_STEP_TOPICS = ('/clock', '/plant/state', '/plant/signals', '/road/profile', '/damper/command')
+
+
+def _per_step_counts(closed_line: str) -> str:
+    """'/clock 20001, ...; 0 lost' of the per-step topics, from the recorder's closing log line."""
+    counts = dict(re.findall(r'(/[\w/]+) (\d+)', closed_line))
+    lost = re.search(r'; (\d+) lost', closed_line)
+    return (', '.join(f'{t} {counts.get(t, 0)}' for t in PER_STEP_TOPICS)
+            + f'; {lost.group(1) if lost else "?"} lost')
 
 
 def main() -> int:

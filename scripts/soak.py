@@ -355,8 +355,10 @@ def check_messages(bag: Path, published: dict[str, int], steps: int) -> list[Che
             recorded = counts.get(topic, 0)
             checks.append(Check(f'messages {topic}', sent >= 0 and recorded == sent,
                                 f'published {sent}, recorded {recorded}, lost {sent - recorded}'))
-        gaps = read_metadata_file(bag).get('custom_data', {}).get('lost_messages')
-        checks.append(Check('recorder sequence gaps', gaps == '0', f'lost_messages = {gaps}'))
+        custom = read_metadata_file(bag).get('custom_data', {})
+        gaps = custom.get('lost_messages')
+        checks.append(Check('recorder sequence gaps', gaps == '0', f'lost_messages = {gaps}, missed_before_first = '
+                            f'{custom.get("missed_before_first")}'))
         stamped = ('/plant/state', '/damper/command')
         counted = dict.fromkeys(stamped, 0)
         repeated = dict.fromkeys(stamped, 0)

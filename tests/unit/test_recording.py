@@ -53,6 +53,14 @@ def test_sequence_gaps_count_lost_messages_of_one_publisher():
     gaps.see('/b', 5, single_publisher=False)
     gaps.see('/b', 9, single_publisher=False)
     assert gaps.total == 4
+    assert gaps.before_first == {}, 'both topics were held from their first message or have several publishers'
+
+
+def test_a_topic_joined_late_is_counted_apart_from_the_gaps():
+    gaps = SequenceGaps()
+    for seq in (6955, 6956, 6958):
+        gaps.see('/damper/command', seq)
+    assert gaps.before_first == {'/damper/command': 6954} and gaps.lost == {'/damper/command': 1}
 
 
 def test_topic_specs():

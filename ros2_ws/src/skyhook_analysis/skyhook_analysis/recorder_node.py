@@ -207,6 +207,7 @@ class Recorder(Node):
             if topic.single_publisher and topic.subscription.get_publisher_count() > 1:
                 topic.single_publisher = False   # for good: drop what interleaving made look lost
                 self.gaps.lost.pop(name, None)
+                self.gaps.before_first.pop(name, None)
         for log_time_ns, message in self.clock.order(batch):
             topic = self.topics[message.topic]
             if topic.bag_id is None:
@@ -253,11 +254,16 @@ class Recorder(Node):
 
     def _finish(self) -> None:
         self.writer.set_custom_data('lost_messages', str(self.gaps.total))
+        late = self.gaps.before_first
+        self.writer.set_custom_data('missed_before_first', str(sum(late.values())))
         self.writer.set_custom_data('recorder', 'skyhook_analysis recorder')
         self.writer.close()
         counts = ', '.join(f'{k} {v}' for k, v in self.writer.topic_counts().items())
         self.get_logger().info(f'bag {self.writer.path} closed: {self.writer.message_count} messages '
                                f'({counts}); {self.gaps.total} lost')
+        if late:
+            self.get_logger().warn('published before the first message recorded (the subscription was matched '
+                                   'late): ' + ', '.join(f'{topic} {n}' for topic, n in sorted(late.items())))
 
 
 def main(args=None) -> int:

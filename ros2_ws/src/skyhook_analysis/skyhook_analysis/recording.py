@@ -154,16 +154,27 @@ class ReceiptClock:
 
 @dataclass
 class SequenceGaps:
-    """Counts messages missing between consecutive sequence numbers of one publisher."""
+    """Counts messages missing between consecutive sequence numbers of one publisher.
+
+    `before_first` holds, per topic, how many its publisher had sent before the first
+    one recorded (its first sequence number minus one): 0 when the recording holds the
+    topic from its start, more when the recorder joined late or its subscription was
+    matched after the publisher had begun. Not a gap: counted apart from `lost`.
+    """
 
     last: dict[str, int] = field(default_factory=dict)
     lost: dict[str, int] = field(default_factory=dict)
+    before_first: dict[str, int] = field(default_factory=dict)
 
     def see(self, topic: str, sequence: int, single_publisher: bool = True) -> int:
         """Record a sequence number; returns how many were skipped before it (0 if none)."""
         last = self.last.get(topic)
         self.last[topic] = sequence
-        if last is None or not single_publisher or sequence <= last:
+        if last is None:
+            if single_publisher and sequence > 1:
+                self.before_first[topic] = sequence - 1
+            return 0
+        if not single_publisher or sequence <= last:
             return 0
         skipped = sequence - last - 1
         if skipped:
