@@ -162,6 +162,31 @@ def test_ride_metrics_do_not_depend_on_how_the_samples_were_batched():
     assert pieces.ride_summary() == whole.ride_summary()
 
 
+def test_dwell_ride_figures_do_not_depend_on_batching_when_signals_trail_the_states():
+    """On the rig a step's signals come after the next state, on another topic: a dwell waits for both."""
+    profile, sim, x, v = _stepped_run((1.25, 9.0), 6.0)
+    t, states = sim.t_s, sim.states
+    signals = np.column_stack([t, states[:, 3] * 40.0, states[:, 2] - states[:, 0], states[:, 0] * 1e5])
+
+    def run(chunk, lag, lead=500):
+        """Road `lead` steps ahead of the states (the road node's preview), signals `lag` behind."""
+        analyzer = LiveAnalyzer(AnalysisSettings(), STATIC_LOAD_N)
+        found = []
+        n = len(t)
+        for i in range(0, n + lead + lag, chunk):
+            r, s, g = (slice(min(n, max(0, i + d)), min(n, max(0, i + d + chunk))) for d in (0, -lead, -lead - lag))
+            analyzer.add_road(np.column_stack([t[r], x[r], v[r]]))
+            analyzer.add_state(np.column_stack([t[s], states[s, 0], states[s, 2], states[s, 1], states[s, 3]]))
+            analyzer.add_signals(signals[g])
+            found += analyzer.poll()
+        return found + analyzer.finish()
+
+    reference = run(1000, 1)
+    assert len(reference) == 2
+    for chunk, lag in ((97, 1), (97, 150), (50, 300)):    # another topic: it can trail by more than a step
+        assert [d.ride for d in run(chunk, lag)] == [d.ride for d in reference], (chunk, lag)
+
+
 def test_a_dwell_comparison_carries_exactly_the_published_fields_in_their_order():
     from skyhook_analysis.rig_configuration import Prediction, dwell_comparison
     from skyhook_plant.topics import TRANSMISSIBILITY_FIELDS

@@ -286,6 +286,7 @@ class LiveAnalyzer:
         self._signals = SampleLog(5)
         self._ride = RideMetrics(signal_period_s, static_load_n)
         self._signal_period_s = signal_period_s
+        self._signals_last_s = None        # newest signal time, None while no signals came
         self._static_load_n = static_load_n
         self._maxima: list[float] = []
         self._last_road_v = None          # (t, v) of the last road sample seen by the maxima search
@@ -323,6 +324,7 @@ class LiveAnalyzer:
         weighted = self._ride.weight(rows[:, 1])
         self._ride.add(rows[:, 0], weighted, rows[:, 1], rows[:, 2], rows[:, 3])
         self._signals.extend(np.column_stack([rows[:, 0], weighted, rows[:, 1:]]))
+        self._signals_last_s = float(rows[-1, 0])
 
     # -- state of the analysis ----------------------------------------------------------
 
@@ -436,10 +438,19 @@ class LiveAnalyzer:
                            steady_after_s=(seg.steady_from_s - seg.start_s) if steady else math.nan,
                            cycle_variation=variation, ride=ride)
 
-    def poll(self) -> list[DwellResult]:
-        """Dwells completed (and covered by the plant's states) since the last call."""
+    def poll(self, final: bool = False) -> list[DwellResult]:
+        """Dwells completed (and covered by the plant's states and signals) since the last call.
+
+        A dwell is measured once every stream it uses has reached its end: the signals
+        of a step come after the next state, so waiting for the states alone would make
+        the ride figures depend on how the messages were batched on arrival. `final`:
+        the data has ended, measure what there is.
+        """
         done = []
-        while self._closed and self._closed[0].end_s <= self._state.last_time_s:
+        covered_s = self._state.last_time_s
+        if self._signals_last_s is not None and not final:
+            covered_s = min(covered_s, self._signals_last_s)
+        while self._closed and self._closed[0].end_s <= covered_s:
             seg = self._closed.pop(0)
             self._track_body(seg)
             result = self._measure(seg)
@@ -462,7 +473,7 @@ class LiveAnalyzer:
         seg.body_done = min(seg.body_done, len(seg.cycles))
         self._close_segment()
         self._closed = [c for c in self._closed if c.end_s <= state_end]
-        return self.poll()
+        return self.poll(final=True)
 
     def _trim(self) -> None:
         """Drop samples no dwell can need any more (bounded memory on long runs)."""
