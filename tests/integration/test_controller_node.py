@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 
@@ -156,12 +157,18 @@ def test_invalid_parameters_exit_non_zero_with_one_line(param, value, tmp_path):
     assert len(lines) == 1 and f"parameter '{param}'" in lines[0]
 
 
-def test_first_command_waits_until_its_writer_has_matched_min_command_subscribers(ros_node, tmp_path):
-    params = {'min_command_subscribers': 2, 'tau_s': 0.0}
+@contextlib.contextmanager
+def controller_sent_state_0(ros_node, tmp_path, params):
+    """A controller process with `params`, connected to a StateDriver that has sent state 0."""
     with NodeProcess('skyhook_controller', 'controller_node', tmp_path / 'controller.log', params) as proc:
         drv = StateDriver(ros_node)
         drv.wait_connected()
         drv.send(0, (0.0, 0.0), (0.1, -0.1))
+        yield proc, drv
+
+
+def test_first_command_waits_until_its_writer_has_matched_min_command_subscribers(ros_node, tmp_path):
+    with controller_sent_state_0(ros_node, tmp_path, {'min_command_subscribers': 2, 'tau_s': 0.0}) as (proc, drv):
         with pytest.raises(TimeoutError):
             drv.command(timeout_s=1.0)      # one reader matched of two: state 0 is not answered yet
         second = ros_node.create_subscription(JointState, topics.DAMPER_COMMAND, ignore, rig_qos())
@@ -179,10 +186,7 @@ def test_first_command_waits_until_its_writer_has_matched_min_command_subscriber
 
 def test_first_command_goes_out_anyway_after_command_match_timeout_s(ros_node, tmp_path):
     params = {'min_command_subscribers': 3, 'command_match_timeout_s': 0.5}
-    with NodeProcess('skyhook_controller', 'controller_node', tmp_path / 'controller.log', params) as proc:
-        drv = StateDriver(ros_node)
-        drv.wait_connected()
-        drv.send(0, (0.0, 0.0), (0.1, -0.1))
+    with controller_sent_state_0(ros_node, tmp_path, params) as (proc, drv):
         assert stamp_to_ns(drv.command(timeout_s=5.0).header.stamp) == 0
         assert proc.stop() == 0
     assert '1 of min_command_subscribers = 3 readers of /damper/command matched' in proc.log_text()
