@@ -11,14 +11,12 @@ import argparse
 import json
 import os
 import platform
+import sys
 import tempfile
 from pathlib import Path
 
-os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-if 'ROS_DOMAIN_ID' not in os.environ:       # a domain of its own (a lock per id), held while it runs
-    from skyhook_analysis.node_processes import BENCHMARK_DOMAIN_IDS, claim_domain_id
-    _DOMAIN_ID, _DOMAIN_LOCK = claim_domain_id(BENCHMARK_DOMAIN_IDS)
-    os.environ['ROS_DOMAIN_ID'] = str(_DOMAIN_ID)
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_loop import use_private_domain  # noqa: E402
 
 from skyhook_analysis.node_processes import NodeProcess, wait_all  # noqa: E402
 
@@ -57,6 +55,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--sim-s', type=float, default=20.0, help='sim seconds per run')
     args = parser.parse_args()
+    _domain_lock = use_private_domain()  # noqa: F841 - held while the benchmark runs
     print(f'machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, '
           f'Python {platform.python_version()}, ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]}')
     with tempfile.TemporaryDirectory() as tmp:

@@ -24,11 +24,8 @@ import tempfile
 import time
 from pathlib import Path
 
-os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-if 'ROS_DOMAIN_ID' not in os.environ:       # a domain of its own (a lock per id), held while it runs
-    from skyhook_analysis.node_processes import BENCHMARK_DOMAIN_IDS, claim_domain_id
-    _DOMAIN_ID, _DOMAIN_LOCK = claim_domain_id(BENCHMARK_DOMAIN_IDS)
-    os.environ['ROS_DOMAIN_ID'] = str(_DOMAIN_ID)
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_loop import use_private_domain  # noqa: E402
 
 TOPICS_PER_STEP = 4   # /clock, /plant/state and two extra JointState topics
 
@@ -153,6 +150,7 @@ def main() -> int:
                         help='aggregate message rates to try, msg/s')
     parser.add_argument('--seconds', type=float, default=8.0, help='publishing time per rate, s')
     args = parser.parse_args()
+    _domain_lock = use_private_domain()  # noqa: F841 - held while the benchmark runs
     print(f'machine: {cpu_model()}, {os.cpu_count()} cores; '
           f'python {platform.python_version()}; RMW {os.environ.get("RMW_IMPLEMENTATION", "default")}')
     print(f'{"target/s":>9} {"published":>9} {"recorded":>9} {"lost":>5} {"sustained/s":>11} '
