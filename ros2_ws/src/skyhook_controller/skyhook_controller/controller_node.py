@@ -158,7 +158,7 @@ class ControllerNode(Node):
             while raw is not None:          # realtime plant, controller behind: newest wins
                 newer = process(raw)
                 if newer is not None:
-                    if answer is not None:
+                    if answer is not None and newer is not answer:   # a repeated state is not a newer one
                         self.superseded += 1
                     answer = newer
                 raw = take(sub)
