@@ -14,7 +14,9 @@ the slow drifts of a shared machine) and what the recorder and the analysis coun
 
     source scripts/env.sh && python scripts/bench_rig.py [--steps 20000] [--repeats 3] [--split]
 
---split adds, in each round, the loop with the recorder alone and with the analysis alone.
+--split adds, in each round, the loop with the recorder alone and with the analysis alone;
+--udp the full rig with the recorder and the analysis on UDPv4 (the launcher's
+--observer-transport udp).
 """
 
 from __future__ import annotations
@@ -38,9 +40,13 @@ FREQS_HZ = [1.3, 5.0, 11.0]
 OBSERVERS = ('recorder', 'analysis')
 
 
-def run_rig(steps: int, logs: Path, observers=()) -> dict:
+def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'default') -> dict:
     """Run the loop with the given observers for `steps` steps; the plant's summary plus counts."""
+    from skyhook_analysis.launcher import OBSERVER_TRANSPORT_ENV
     from skyhook_analysis.node_processes import NodeProcess, wait_all
+
+    env = OBSERVER_TRANSPORT_ENV[observer_transport]
+    observer_env = {**os.environ, **env} if env else None
 
     summary = logs / 'plant_summary.json'
     duration_s = steps / 1000.0
@@ -53,11 +59,11 @@ def run_rig(steps: int, logs: Path, observers=()) -> dict:
         ready = logs / 'recorder.ready'
         recorder = NodeProcess('skyhook_analysis', 'recorder', logs / 'recorder.log',
                                {'output': str(logs / 'bag'), 'use_sim_time': True, 'ready_file': str(ready),
-                                'ready_topics': ['/damper/command']})
+                                'ready_topics': ['/damper/command']}, env=observer_env)
         procs.append(recorder)
     if 'analysis' in observers:
         analysis = NodeProcess('skyhook_analysis', 'analysis_node', logs / 'analysis.log',
-                               {'use_sim_time': True, 'report_dir': ''})
+                               {'use_sim_time': True, 'report_dir': ''}, env=observer_env)
         procs.append(analysis)
     procs.append(NodeProcess('skyhook_controller', 'controller_node', logs / 'controller.log',
                              {'law': 'skyhook_on_off', 'tau_s': 0.01, 'delay_applies_to': 'relative_velocity',
@@ -115,21 +121,25 @@ def main() -> int:
     parser.add_argument('--repeats', type=int, default=3, help='interleaved loop/full-rig runs (default 3)')
     parser.add_argument('--split', action='store_true',
                         help='also run the loop with the recorder alone and with the analysis alone')
+    parser.add_argument('--udp', action='store_true',
+                        help='also run the full rig with the observers on UDP (--observer-transport udp)')
     args = parser.parse_args()
     _domain_lock = use_private_domain()  # noqa: F841 - held while the benchmark runs
     print(f'machine: {machine()}; load average before: {os.getloadavg()[0]:.2f}')
-    variants = {'closed loop': (), 'full rig': OBSERVERS}
+    variants = {'closed loop': ((), 'default'), 'full rig': (OBSERVERS, 'default')}
     if args.split:
-        variants = {'closed loop': (), '+ recorder': ('recorder',), '+ analysis': ('analysis',),
-                    'full rig': OBSERVERS}
+        variants = {'closed loop': ((), 'default'), '+ recorder': (('recorder',), 'default'),
+                    '+ analysis': (('analysis',), 'default'), 'full rig': (OBSERVERS, 'default')}
+    if args.udp:
+        variants['full rig, observers on UDP'] = (OBSERVERS, 'udp')
     rates = {name: [] for name in variants}
     for repeat in range(args.repeats):      # interleaved: the machine's load changes between runs
         notes = ''
-        for name, observers in variants.items():
+        for name, (observers, transport) in variants.items():
             with tempfile.TemporaryDirectory(prefix='skyhook-bench-') as logs:
-                result = run_rig(args.steps, Path(logs), observers)
+                result = run_rig(args.steps, Path(logs), observers, transport)
             rates[name].append(result['steps_per_s'])
-            if observers == OBSERVERS:
+            if name == 'full rig':
                 notes = f'; recorder: {result["recorder"]}; analysis: {result["analysis"]}'
         loop = rates['closed loop'][-1]
         print(f'run {repeat + 1}: ' + ', '.join(f'{name} {r[-1]:6.0f} steps/s ({r[-1] / loop:.0%})'
@@ -142,7 +152,7 @@ def main() -> int:
         paired = statistics.median(v / l for v, l in zip(values, loops))
         print(f'median of {args.repeats}: {name} {statistics.median(values):.0f} steps/s against the closed loop\'s '
               f'{loop:.0f}: {statistics.median(values) / loop:.0%}; median of the runs\' ratios {paired:.0%}'
-              + (' (target >= 80 %)' if name == 'full rig' else ''))
+              + (' (target >= 80 %)' if name.startswith('full rig') else ''))
     print(f'load average after: {os.getloadavg()[0]:.2f}')
     return 0
 

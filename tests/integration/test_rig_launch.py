@@ -30,10 +30,14 @@ def launch(out, *args, timeout_s=300):
 
 @pytest.fixture(scope='module')
 def paper_run(tmp_path_factory):
-    """The paper rig (controller, recorder, analysis) on a short stepped sine, run once for several tests."""
+    """The paper rig (controller, recorder, analysis) on a short stepped sine, run once for several tests.
+
+    The recorder and the analysis talk UDP (`--observer-transport udp`); the replay test
+    feeds the bag to an analysis node on the default transport, so the two paths meet.
+    """
     out = tmp_path_factory.mktemp('paper_run')
     freqs = [str(f) for f in E2E_FREQS_HZ]
-    result = launch(out, '--freqs-hz', *freqs, '--dwell-s', str(E2E_DWELL_S))
+    result = launch(out, '--freqs-hz', *freqs, '--dwell-s', str(E2E_DWELL_S), '--observer-transport', 'udp')
     assert result.returncode == 0, result.stderr[-3000:]
     return out, result, json.loads((out / 'analysis.json').read_text())
 

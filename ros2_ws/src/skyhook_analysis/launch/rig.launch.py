@@ -24,7 +24,7 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from skyhook_analysis.launcher import delay_model_settings, load_parameters, write_parameters
+from skyhook_analysis.launcher import OBSERVER_TRANSPORT_ENV, delay_model_settings, load_parameters, write_parameters
 
 ARGUMENTS = [
     ('config', os.path.join(get_package_share_directory('skyhook_analysis'), 'config', 'paper.yaml'),
@@ -40,6 +40,7 @@ ARGUMENTS = [
     ('duration_s', '0.0', 'plant: sim time to run, s (0 = until the road ends)'),
     ('record', 'false', 'record every rig topic with the recorder: true | false'),
     ('bag', 'skyhook_rig_bag', 'bag directory the recorder writes (must not exist)'),
+    ('observer_transport', 'default', 'DDS transport of the recorder and the analysis: default | udp'),
     ('report_dir', 'skyhook_rig_report', 'where the analysis node writes report.md, CSV, PNG ("" = no report)'),
 ]
 
@@ -48,6 +49,10 @@ def _nodes(context):
     # Discovery stays on this host unless the user has chosen otherwise (the nodes inherit it).
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     arg = {name: LaunchConfiguration(name).perform(context) for name, _, _ in ARGUMENTS}
+    if arg['observer_transport'] not in OBSERVER_TRANSPORT_ENV:
+        raise ValueError(f"observer_transport '{arg['observer_transport']}' must be one of "
+                         f"{', '.join(OBSERVER_TRANSPORT_ENV)}")
+    observer_env = OBSERVER_TRANSPORT_ENV[arg['observer_transport']]
     models = delay_model_settings()
     if arg['delay_model'] not in models:
         raise ValueError(f"delay_model '{arg['delay_model']}' must be one of {', '.join(models)}")
@@ -85,9 +90,9 @@ def _nodes(context):
     merged = write_parameters(Path(tempfile.mkdtemp(prefix='skyhook_rig_')) / 'params.yaml',
                               {node: params[node] for node in overrides})
     nodes = [Node(package='skyhook_analysis', executable='recorder', name='recorder', output='screen',
-                  parameters=[merged])] if record else []
+                  parameters=[merged], additional_env=observer_env)] if record else []
     analysis = Node(package='skyhook_analysis', executable='analysis_node', name='analysis', output='screen',
-                    parameters=[merged])
+                    parameters=[merged], additional_env=observer_env)
     # The analysis finishes (report written) once the plant has gone: then stop the rest,
     # so the recorder finalizes its bag.
     nodes += [

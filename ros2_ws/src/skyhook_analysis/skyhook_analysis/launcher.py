@@ -44,6 +44,10 @@ PLANT = NodeSpec('skyhook_plant', 'plant_node', 'plant')
 CONTROLLER = NodeSpec('skyhook_controller', 'controller_node', 'controller')
 RECORDER = NodeSpec('skyhook_analysis', 'recorder', 'recorder')
 ANALYSIS = NodeSpec('skyhook_analysis', 'analysis_node', 'analysis')
+OBSERVERS = (RECORDER, ANALYSIS)
+# --observer-transport udp: Fast DDS's own switch, for the observers' processes only; the
+# loop (road, plant, controller) keeps the default shared-memory transport among itself.
+OBSERVER_TRANSPORT_ENV = {'default': {}, 'udp': {'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'}}
 READY_TIMEOUT_S = 60.0
 REPORT_TIMEOUT_S = 600.0   # the analysis node's report includes the offline numerics
 
@@ -206,6 +210,10 @@ def parse_args(argv):
     parser.add_argument('--bag', type=Path, default=None,
                         help='record every rig topic into this rosbag2 bag (default: OUT/bag, replaced each run)')
     parser.add_argument('--no-record', action='store_true', help='do not record a bag')
+    parser.add_argument('--observer-transport', choices=tuple(OBSERVER_TRANSPORT_ENV), default='default',
+                        help='DDS transport of the recorder and the analysis: default (Fast DDS: shared memory '
+                             'on this host) or udp (UDPv4 loopback; faster for the loop on the 2-core test '
+                             'machine, see the README)')
     parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE:NAME=VALUE',
                         help='override one parameter, e.g. -p plant:passive_zeta=0.3 (repeatable)')
     return parser.parse_args(argv)
@@ -307,8 +315,10 @@ def run(args) -> int:
         for spec in specs:
             if spec is ROAD and record:
                 _wait_for_file(ready_file, processes)
+            env = OBSERVER_TRANSPORT_ENV[args.observer_transport] if spec in OBSERVERS else {}
             processes.append(NodeProcess(spec.package, spec.executable, out / 'logs' / f'{spec.name}.log',
-                                         params_files=[run_params], node_name=spec.name))
+                                         params_files=[run_params], node_name=spec.name,
+                                         env={**os.environ, **env} if env else None))
         progress = Progress(duration_s)
         deadline = time.monotonic() + args.timeout_s
         plant = processes[specs.index(PLANT)]
