@@ -345,6 +345,19 @@ def check_memory(figures: list[MemoryFigures], bound_mib: float) -> list[Check]:
                   f'(bound {bound_mib:g} MiB)') for f in figures]
 
 
+def _stamped_wires() -> dict:
+    """The rig's layouts of /plant/state and /damper/command (skyhook_plant.wire)."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    from skyhook_plant.topics import COMMAND_JOINTS, STATE_JOINTS
+    from skyhook_plant.wire import joint_state_template
+    return {'/plant/state': joint_state_template(JointState, STATE_JOINTS, ('position', 'velocity'), (2, 2),
+                                                 serialize_message),
+            '/damper/command': joint_state_template(JointState, COMMAND_JOINTS, ('effort', 'velocity'), (1, 1),
+                                                    serialize_message)}
+
+
 def check_messages(bag: Path, published: dict[str, int], steps: int) -> list[Check]:
     """Bag counts against what was published, the recorder's gap count, states and commands k h apart."""
     from skyhook_analysis.bag import BagReader, leading_time_ns, read_metadata_file
@@ -355,21 +368,31 @@ def check_messages(bag: Path, published: dict[str, int], steps: int) -> list[Che
             recorded = counts.get(topic, 0)
             checks.append(Check(f'messages {topic}', sent >= 0 and recorded == sent,
                                 f'published {sent}, recorded {recorded}, lost {sent - recorded}'))
-        custom = read_metadata_file(bag).get('custom_data', {})
+        custom = read_metadata_file(bag).get('custom_data') or {}    # none: not written by our recorder
         gaps = custom.get('lost_messages')
         checks.append(Check('recorder sequence gaps', gaps == '0', f'lost_messages = {gaps}, missed_before_first = '
                             f'{custom.get("missed_before_first")}'))
         stamped = ('/plant/state', '/damper/command')
         counted = dict.fromkeys(stamped, 0)
         repeated = dict.fromkeys(stamped, 0)
-        previous = dict.fromkeys(stamped, b'')
+        previous = dict.fromkeys(stamped)
         gap = dict.fromkeys(stamped, '')
+
+        wires = _stamped_wires()
+
+        def same_values(a, b) -> bool:
+            """Same stamp and values (as the rig's layout reads them; the padding may differ)."""
+            x = wires[a.topic].parse(a.data)
+            return x is not None and x == wires[b.topic].parse(b.data)
+
         for message in reader.messages(stamped):   # one pass over the chunks for both topics
             topic = message.topic
-            if message.data == previous[topic]:   # a re-sent first state and its answer
+            last = previous[topic]
+            if last is not None and leading_time_ns(message.data) == leading_time_ns(last.data) \
+                    and same_values(message, last):   # a re-sent first state and its answer
                 repeated[topic] += 1
                 continue
-            previous[topic] = message.data
+            previous[topic] = message
             k = counted[topic]
             if not gap[topic] and leading_time_ns(message.data) != k * PERIOD_NS:
                 gap[topic] = f'; message {k} is stamped {leading_time_ns(message.data)} ns'

@@ -54,7 +54,7 @@ def test_bad_input_on_every_topic_is_rejected_and_the_dwell_is_still_measured_ex
     report = json.loads((tmp_path / 'analysis.json').read_text())
     assert report['rejected'] == bad
     assert report['received'][ROAD_PROFILE] == 6001 and report['received'][PLANT_STATE] == 6001
-    assert report['repeated'] == {PLANT_STATE: 12}, 'a byte-for-byte repeat is skipped, not rejected'
+    assert report['repeated'] == {PLANT_STATE: 12}, 'an unchanged repeat is skipped, not rejected'
     assert int(values[f'repeated {PLANT_STATE}']) == 12
     assert int(values['rejected /road/profile not_finite:position']) == 12
     assert int(values['rejected /road/profile stamp_not_increasing']) == 24

@@ -63,3 +63,33 @@ def test_a_lost_message_and_a_step_count_off_by_one_fail(short_soak):
     assert not checks['messages /damper/command'].ok and 'lost 1' in checks['messages /damper/command'].detail
     checks = {c.name: c for c in soak.check_messages(bag, published, STEPS - 1)}
     assert not checks['plant steps vs /plant/state'].ok and not checks['plant steps vs /damper/command'].ok
+
+
+def _stamped_bag(path, state_stamps_and_x):
+    """A bag of /plant/state and /damper/command messages with the given (stamp ns, value) pairs."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    from skyhook_analysis.bag import BagWriter
+    with BagWriter(path) as writer:
+        ids = {topic: writer.add_topic(topic, 'sensor_msgs/msg/JointState') for topic in ('/plant/state',
+                                                                                         '/damper/command')}
+        for i, (stamp, x) in enumerate(state_stamps_and_x):
+            msg = JointState(name=['wheel', 'body'], position=[x, x], velocity=[0.0, 0.0])
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+            command = JointState(name=['suspension_damper'], effort=[x], velocity=[0.0])
+            command.header.stamp = msg.header.stamp
+            for topic, m in (('/plant/state', msg), ('/damper/command', command)):
+                writer.write(ids[topic], stamp + i, serialize_message(m))
+    return path
+
+
+def test_a_repeated_first_state_is_not_a_gap_but_a_changed_one_is(tmp_path):
+    h = soak.PERIOD_NS
+    repeated = _stamped_bag(tmp_path / 'repeated', [(0, 0.5), (0, 0.5), (h, 0.6), (2 * h, 0.7)])
+    checks = {c.name: c for c in soak.check_messages(repeated, {}, 2)}
+    assert checks['plant steps vs /plant/state'].ok, checks['plant steps vs /plant/state'].detail
+    assert '(+1 repeated unchanged)' in checks['plant steps vs /damper/command'].detail
+    changed = _stamped_bag(tmp_path / 'changed', [(0, 0.5), (0, 0.9), (h, 0.6), (2 * h, 0.7)])
+    checks = {c.name: c for c in soak.check_messages(changed, {}, 2)}
+    assert not checks['plant steps vs /plant/state'].ok

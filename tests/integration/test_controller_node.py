@@ -118,7 +118,7 @@ def test_controller_answers_each_good_state_exactly_and_counts_bad_ones(ros_node
             assert stamp_to_ns(cmd.header.stamp) == t
             assert list(cmd.name) == ['suspension_damper']
             assert (cmd.effort[0], cmd.velocity[0]) == reference.step(t, x1, v1, x2, v2)
-            if k == 30:             # the same state again, byte for byte (a plant's re-send): same answer
+            if k == 30:             # the same state again (a plant's re-send): same answer
                 drv.send(t, (x1, x2), (v1, v2))
                 again = drv.command()
                 assert (stamp_to_ns(again.header.stamp), again.effort[0], again.velocity[0]) == \

@@ -121,7 +121,7 @@ class AnalysisNode(Node):
                        for topic, (names, fields, counts) in INPUT_LAYOUTS.items()}
         self._last_stamp = dict.fromkeys(self._wires, -1)
         self._received = dict.fromkeys(self._wires, 0)
-        self._last_raw = dict.fromkeys(self._wires, b'')
+        self._last_values = dict.fromkeys(self._wires)
         self._repeated = dict.fromkeys(self._wires, 0)
         self._rejects = RejectCounter()
         self._config: RigConfiguration | None = None
@@ -224,14 +224,15 @@ class AnalysisNode(Node):
     def _parse(self, topic: str, raw: bytes):
         """(stamp_ns, values...) of a valid, in-order message, else None (counted).
 
-        A message that comes again unchanged (the plant re-sends its first state when no
-        command answered it, and the controller answers it again) is counted as repeated
-        and skipped, not rejected.
+        A message that comes again unchanged, same stamp and values (the plant re-sends its
+        first state when no command answered it, and the controller answers it again), is
+        counted as repeated and skipped, not rejected. Values, not bytes: the transport may
+        pad a message with bytes that differ.
         """
         wire, names = self._wires[topic]
         values, problem = decode_joint_state(wire, raw, names)
         if problem is None and values[0] <= self._last_stamp[topic]:
-            if raw == self._last_raw[topic]:
+            if values == self._last_values[topic]:
                 self._repeated[topic] += 1
                 return None
             problem = 'stamp_not_increasing'
@@ -239,7 +240,7 @@ class AnalysisNode(Node):
             self._reject(topic, problem, values[0])
             return None
         self._last_stamp[topic] = values[0]
-        self._last_raw[topic] = raw
+        self._last_values[topic] = values
         self._received[topic] += 1
         return values
 

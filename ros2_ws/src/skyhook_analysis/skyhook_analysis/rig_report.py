@@ -105,7 +105,7 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
         settings: the AnalysisSettings used.
         offline_reference: also run the offline numerics at the measured frequencies.
         received, rejected: message counts per topic, rejected messages.
-        repeated: messages per topic that came again byte for byte and were skipped.
+        repeated: messages per topic that came again unchanged (same stamp and values) and were skipped.
         node_status: the plant's and controller's last diagnostics {status name: {key: value}}.
     Returns:
         The report's path.

@@ -121,7 +121,7 @@ class ControllerNode(Node):
         self.superseded = 0
         self.repeated = 0
         self.restarts = 0
-        self.last_raw = None                # the last state run through the core, and its answer
+        self.last_state = None              # the last state run through the core, and its answer
         self.last_answer = None
         self.clock_ns = None
         self.age_last_s = math.nan
@@ -185,14 +185,14 @@ class ControllerNode(Node):
             answer = (stamp_ns, *self.core.step(stamp_ns, x1, v1, x2, v2))
         except StampOrderError:
             last = self.core.last_stamp_ns
-            if stamp_ns == last and raw == self.last_raw:
+            if state == self.last_state:       # same stamp and values (not bytes: padding may differ)
                 self.repeated += 1          # the plant re-sent a state: the same answer again
                 return self.last_answer
             if stamp_ns >= last - self.restart_jump_ns:
                 return self.reject('stamp_not_increasing', stamp_ns, state)
             self.restart(stamp_ns, last)
             answer = (stamp_ns, *self.core.step(stamp_ns, x1, v1, x2, v2))
-        self.last_raw = raw
+        self.last_state = state
         self.last_answer = answer
         return answer
 
