@@ -350,12 +350,10 @@ def _stamped_wires() -> dict:
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
 
-    from skyhook_plant.topics import COMMAND_JOINTS, STATE_JOINTS
+    from skyhook_plant.topics import JOINT_STATE_LAYOUTS
     from skyhook_plant.wire import joint_state_template
-    return {'/plant/state': joint_state_template(JointState, STATE_JOINTS, ('position', 'velocity'), (2, 2),
-                                                 serialize_message),
-            '/damper/command': joint_state_template(JointState, COMMAND_JOINTS, ('effort', 'velocity'), (1, 1),
-                                                    serialize_message)}
+    return {topic: joint_state_template(JointState, *JOINT_STATE_LAYOUTS[topic], serialize_message)
+            for topic in ('/plant/state', '/damper/command')}
 
 
 def check_messages(bag: Path, published: dict[str, int], steps: int) -> list[Check]:

@@ -41,12 +41,6 @@ from .rig_report import write_report
 CONFIGURATION_SOURCES = ('auto', 'nodes', 'topic')
 WATCHED_STATUS = ('skyhook_plant: plant', 'skyhook_controller: controller')
 # What the analysis reads, as the rig publishes it: topic -> (joint names, array fields, values per field).
-INPUT_LAYOUTS = {
-    topics.ROAD_PROFILE: (topics.ROAD_JOINTS, ('position', 'velocity'), (1, 1)),
-    topics.PLANT_STATE: (topics.STATE_JOINTS, ('position', 'velocity'), (2, 2)),
-    topics.PLANT_SIGNALS: (topics.SIGNAL_NAMES, ('position',), (len(topics.SIGNAL_NAMES),)),
-    topics.DAMPER_COMMAND: (topics.COMMAND_JOINTS, ('effort', 'velocity'), (1, 1)),
-}
 ROAD_PARAMETER_WAIT_S = 5.0   # the road's parameters are optional: wait this much longer for them, s
 BATCH_PERIOD_S = 0.02      # the loop drains its subscriptions this often (fewer wake-ups than one per message)
 SIGNAL_BODY, SIGNAL_STROKE, SIGNAL_TYRE = (topics.SIGNAL_NAMES.index(n) for n in
@@ -118,7 +112,7 @@ class AnalysisNode(Node):
         self._reader = DirectReader(self, [self._state_sub, self._road_sub, self._signals_sub, self._command_sub,
                                            self._config_sub, self._diagnostics_sub])
         self._wires = {topic: (joint_state_template(JointState, names, fields, counts, serialize_message), names)
-                       for topic, (names, fields, counts) in INPUT_LAYOUTS.items()}
+                       for topic, (names, fields, counts) in topics.JOINT_STATE_LAYOUTS.items()}
         self._last_stamp = dict.fromkeys(self._wires, -1)
         self._received = dict.fromkeys(self._wires, 0)
         self._last_values = dict.fromkeys(self._wires)

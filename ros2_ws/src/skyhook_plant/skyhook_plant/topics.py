@@ -19,6 +19,13 @@ STATE_JOINTS = ('wheel', 'body')
 COMMAND_JOINTS = ('suspension_damper',)
 SIGNAL_NAMES = ('body_acceleration', 'wheel_acceleration', 'suspension_stroke', 'suspension_velocity',
                 'tyre_deflection', 'tyre_dynamic_force', 'damper_force')
+# Canonical JointState layout of each per-step topic: joint names, filled fields, values per field.
+JOINT_STATE_LAYOUTS = {
+    ROAD_PROFILE: (ROAD_JOINTS, ('position', 'velocity'), (1, 1)),
+    PLANT_STATE: (STATE_JOINTS, ('position', 'velocity'), (2, 2)),
+    PLANT_SIGNALS: (SIGNAL_NAMES, ('position',), (len(SIGNAL_NAMES),)),
+    DAMPER_COMMAND: (COMMAND_JOINTS, ('effort', 'velocity'), (1, 1)),
+}
 # One /analysis/transmissibility message per measured dwell (ratios are |x2| / b; 1/0 for yes/no).
 TRANSMISSIBILITY_FIELDS = (
     'freq_hz', 'road_amplitude_m', 'peak_ratio', 'harmonic_ratio', 'harmonic_phase_rad', 'steady', 'steady_after_s',
