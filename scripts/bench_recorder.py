@@ -143,6 +143,7 @@ def run_level(rate: float, seconds: float, workdir: Path) -> dict:
 
 
 def main() -> int:
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')   # also for the publisher child
     if len(sys.argv) == 4 and sys.argv[1] == '--publisher':
         return publisher(float(sys.argv[2]), float(sys.argv[3]))
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
