@@ -14,6 +14,7 @@ import rclpy
 from rclpy.duration import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, ParameterEvent
+from rclpy.qos import qos_profile_parameter_events
 from rclpy.signals import SignalHandlerOptions
 
 from .quarter_car import ParameterError, QuarterCarParams
@@ -74,7 +75,7 @@ class ParameterAnnouncer:
 
     def __init__(self, node):
         self._node = node
-        self.publisher = node._parameter_event_publisher   # rclpy's own writer, matched since the node started
+        self.publisher = node.create_publisher(ParameterEvent, '/parameter_events', qos_profile_parameter_events)
 
     def announce(self) -> None:
         node = self._node
