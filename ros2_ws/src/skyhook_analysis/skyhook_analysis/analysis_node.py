@@ -22,7 +22,6 @@ import numpy as np
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -31,8 +30,7 @@ from skyhook_plant.messages import RejectCounter
 from skyhook_plant.node_support import (ERROR, OK, WARN, DiagnosticsPublisher, PeerWatch, declare, declare_dataclass,
                                         drop_time_source_subscription, flush_publishers, run_node)
 from skyhook_plant.quarter_car import ParameterError, QuarterCarParams, require_non_negative, require_positive
-from skyhook_plant.ros_io import DirectReader, ServiceResponder, decode_joint_state, ignore, rig_qos
-from skyhook_plant.wire import joint_state_template
+from skyhook_plant.ros_io import DirectReader, ServiceResponder, decode_joint_state, ignore, rig_qos, topic_wire
 
 from .live_analysis import AnalysisSettings, DelayMeter, DwellResult, LiveAnalyzer
 from .rig_configuration import Predictions, RigConfiguration, configuration_problem, dwell_comparison
@@ -111,8 +109,8 @@ class AnalysisNode(Node):
         self._service_responder = ServiceResponder(self)
         self._reader = DirectReader(self, [self._state_sub, self._road_sub, self._signals_sub, self._command_sub,
                                            self._config_sub, self._diagnostics_sub])
-        self._wires = {topic: (joint_state_template(JointState, names, fields, counts, serialize_message), names)
-                       for topic, (names, fields, counts) in topics.JOINT_STATE_LAYOUTS.items()}
+        self._wires = {topic: (topic_wire(topic), names)
+                       for topic, (names, _fields, _counts) in topics.JOINT_STATE_LAYOUTS.items()}
         self._last_stamp = dict.fromkeys(self._wires, -1)
         self._received = dict.fromkeys(self._wires, 0)
         self._last_values = dict.fromkeys(self._wires)

@@ -20,7 +20,7 @@ import time
 from builtin_interfaces.msg import Time
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -29,8 +29,7 @@ from skyhook_plant.messages import RejectCounter, joint_state_problem
 from skyhook_plant.node_support import (OK, WARN, DiagnosticsPublisher, ParameterAnnouncer, PeerWatch, declare,
                                         declare_vehicle, drop_time_source_subscription, run_node)
 from skyhook_plant.quarter_car import ParameterError, require_non_negative, require_positive
-from skyhook_plant.ros_io import DirectReader, ServiceResponder, ignore, rig_qos
-from skyhook_plant.wire import joint_state_template
+from skyhook_plant.ros_io import DirectReader, ServiceResponder, ignore, rig_qos, topic_wire
 
 from .controller_core import ControllerCore
 from .delay_queue import DelayConfig, StampOrderError
@@ -111,10 +110,8 @@ class ControllerNode(Node):
                 'exit (code 0) after a run when no state came for this long, s: a killed plant stays '
                 'discovered until its DDS lease expires (0 = never)')))
 
-        self.state_wire = joint_state_template(JointState, topics.STATE_JOINTS, ('position', 'velocity'), (2, 2),
-                                               serialize_message)
-        self.command_wire = joint_state_template(JointState, topics.COMMAND_JOINTS, ('effort', 'velocity'), (1, 1),
-                                                 serialize_message)
+        self.state_wire = topic_wire(topics.PLANT_STATE)
+        self.command_wire = topic_wire(topics.DAMPER_COMMAND)
         self.rejects = RejectCounter()
         self.received = 0
         self.sent = 0

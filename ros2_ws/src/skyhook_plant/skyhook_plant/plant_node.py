@@ -21,11 +21,10 @@ from .node_support import (ERROR, EXIT_RUNTIME_FAILURE, OK, WARN, DiagnosticsPub
                            declare_vehicle, flush_publishers, run_node)
 from .plant_core import PlantConfig, PlantCore, RoadSampleBuffer
 from .quarter_car import ParameterError, require_non_negative, require_positive
-from .ros_io import DirectReader, ServiceResponder, decode_joint_state, ignore, rig_qos
+from .ros_io import DirectReader, ServiceResponder, decode_joint_state, ignore, rig_qos, topic_wire
 from .timing import LatenessHistogram
-from .topics import (CLOCK, COMMAND_JOINTS, DAMPER_COMMAND, PLANT_SIGNALS, PLANT_STATE, ROAD_JOINTS, ROAD_PROFILE,
-                     SIGNAL_NAMES, STATE_JOINTS)
-from .wire import ClockWire, joint_state_template
+from .topics import CLOCK, COMMAND_JOINTS, DAMPER_COMMAND, PLANT_SIGNALS, PLANT_STATE, ROAD_JOINTS, ROAD_PROFILE
+from .wire import ClockWire
 
 MODES = ('lockstep', 'realtime')
 ON_COMMAND_TIMEOUT = ('fallback', 'stop')
@@ -114,15 +113,11 @@ class PlantNode(Node):
 
         # Per-step messages go in and out as bytes (wire.py): no message objects per step.
         self._clock_wire = ClockWire(serialize_message(Clock()))
-        self._state_wire = joint_state_template(JointState, STATE_JOINTS, ('position', 'velocity'), (2, 2),
-                                                serialize_message)
+        self._state_wire = topic_wire(PLANT_STATE)
         self._pending_signals = None     # the last step's /plant/signals, sent after the next state
-        self._signals_wire = joint_state_template(JointState, SIGNAL_NAMES, ('position',), (len(SIGNAL_NAMES),),
-                                                  serialize_message)
-        self._road_wire = joint_state_template(JointState, ROAD_JOINTS, ('position', 'velocity'), (1, 1),
-                                               serialize_message)
-        self._command_wire = joint_state_template(JointState, COMMAND_JOINTS, ('effort', 'velocity'), (1, 1),
-                                                  serialize_message)
+        self._signals_wire = topic_wire(PLANT_SIGNALS)
+        self._road_wire = topic_wire(ROAD_PROFILE)
+        self._command_wire = topic_wire(DAMPER_COMMAND)
         self._clock_ns = 0
         self._fallback = False
         self._controller_seen_in_fallback = False

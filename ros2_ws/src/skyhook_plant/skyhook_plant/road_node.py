@@ -13,7 +13,6 @@ import time
 import numpy as np
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -21,9 +20,8 @@ from .node_support import (EXIT_RUNTIME_FAILURE, OK, DiagnosticsPublisher, PeerW
                            drop_time_source_subscription, flush_publishers, run_node)
 from .quarter_car import ParameterError, require_non_negative, require_positive
 from .road import PROFILE_KINDS, make_profile
-from .ros_io import DirectReader, ServiceResponder, ignore, rig_qos, stamp_to_ns
-from .topics import CLOCK, ROAD_JOINTS, ROAD_PROFILE
-from .wire import joint_state_template
+from .ros_io import DirectReader, ServiceResponder, ignore, rig_qos, stamp_to_ns, topic_wire
+from .topics import CLOCK, ROAD_PROFILE
 
 NS_PER_S = 1_000_000_000
 CHUNK = 1000  # samples computed per numpy call
@@ -86,8 +84,7 @@ class RoadNode(Node):
         self._diagnostics = DiagnosticsPublisher(self, 'skyhook_plant: road')
         self._service_responder = ServiceResponder(self)
         # Samples go out as bytes in the canonical layout (no message objects per sample).
-        self._wire = joint_state_template(JointState, ROAD_JOINTS, ('position', 'velocity'), (1, 1),
-                                          serialize_message)
+        self._wire = topic_wire(ROAD_PROFILE)
         self._next_index = 0
         self._clock_ns = 0
         self.get_logger().info(f'road ready: {self._profile!r}, duration {duration_s} s, '

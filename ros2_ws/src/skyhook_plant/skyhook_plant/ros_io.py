@@ -10,21 +10,27 @@ from __future__ import annotations
 import math
 import time
 
-import rclpy
 from rclpy import _rclpy_pybind11 as _rclpy
 from rclpy.exceptions import InvalidHandle
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
 from .messages import joint_state_problem
-from .topics import RIG_QOS_DEPTH
+from .topics import JOINT_STATE_LAYOUTS, RIG_QOS_DEPTH
+from .wire import JointStateWire, joint_state_template
 
 
 def rig_qos(depth: int = RIG_QOS_DEPTH) -> QoSProfile:
     """QoS of every rig data topic: reliable, volatile, keep-last `depth`."""
     return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
                       history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
+
+
+def topic_wire(topic: str) -> JointStateWire:
+    """Byte template of `topic`'s canonical JointState layout (topics.JOINT_STATE_LAYOUTS)."""
+    names, fields, counts = JOINT_STATE_LAYOUTS[topic]
+    return joint_state_template(JointState, names, fields, counts, serialize_message)
 
 
 def stamp_to_ns(stamp) -> int:
