@@ -146,7 +146,7 @@ def run(params: QuarterCarParams, law: DamperLaw, out: Path, quick: bool = False
     every = np.ones(f.size, dtype=bool)
     plots.save(plots.skyhook_vs_passive(params, [
         (f'skyhook, {model}, tau={law.tau_s * 1e3:g} ms', f, avg.transmissibility, avg.converged),
-        (f'skyhook, tau=0', f, avg0.transmissibility, avg0.converged),
+        ('skyhook, tau=0', f, avg0.transmissibility, avg0.converged),
     ], [
         (f'passive zeta_max={params.zeta_max:g}', f, pas_hard.transmissibility, every),
         (f'passive zeta_min={params.zeta_min:g}', f, pas_soft.transmissibility, every),
@@ -198,7 +198,7 @@ def run(params: QuarterCarParams, law: DamperLaw, out: Path, quick: bool = False
     prog = Progress('Floquet multipliers', n_fl)
     floq = {}
     for fs in g['stability_freqs']:
-        expo, stable, mods = [], [], []
+        expo, mods = [], []
         for tau in ftaus:
             r = floquet_multipliers(params, DamperLaw(model, float(tau)), [fs], b)
             expo.append(r.exponent_per_s[0])
