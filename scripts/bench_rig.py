@@ -12,11 +12,14 @@ both rates, their ratio (target: the full rig keeps >= 80 % of the loop's rate; 
 ratio of the medians and as the median of each interleaved pair's ratio, which cancels
 the slow drifts of a shared machine) and what the recorder and the analysis counted.
 
-    source scripts/env.sh && python scripts/bench_rig.py [--steps 20000] [--repeats 3] [--split]
+    source scripts/env.sh && python scripts/bench_rig.py [--steps 20000] [--repeats 3] [--split] [--udp] [--cpu]
 
 --split adds, in each round, the loop with the recorder alone and with the analysis alone;
 --udp the full rig with the recorder and the analysis on UDPv4 (the launcher's
---observer-transport udp).
+--observer-transport udp); --cpu samples every node's threads and prints, per variant, the
+CPU time each process spends per step (its Python thread, Fast DDS's receive and event
+threads) over the middle of the run. Each run line gives the hypervisor's steal time
+during the run: on a shared VM, rounds with a high steal share are not comparable.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_loop import machine, use_private_domain  # noqa: E402
+from thread_cpu import ThreadCpuSampler, machine_cpu_ticks, steal_share  # noqa: E402
 
 FREQS_HZ = [1.3, 5.0, 11.0]
 
@@ -40,8 +44,17 @@ FREQS_HZ = [1.3, 5.0, 11.0]
 OBSERVERS = ('recorder', 'analysis')
 
 
-def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'default') -> dict:
-    """Run the loop with the given observers for `steps` steps; the plant's summary plus counts."""
+CPU_WINDOW = (0.4, 0.9)   # the part of the plant's life whose CPU use --cpu reports (after start-up)
+
+
+def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'default',
+            sampler: ThreadCpuSampler | None = None) -> dict:
+    """Run the loop with the given observers for `steps` steps; the plant's summary plus counts.
+
+    With a sampler, every node process is watched and the result has 'cpu_us_per_step':
+    {process: {thread class: CPU us per step}} over CPU_WINDOW of the plant's life.
+    """
+    ticks_before = machine_cpu_ticks()
     from skyhook_analysis.launcher import OBSERVER_TRANSPORT_ENV
     from skyhook_analysis.node_processes import NodeProcess, wait_all
 
@@ -85,6 +98,8 @@ def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'def
                      'min_state_subscribers': readers}),
     ]
     plant = procs[-1]
+    for proc in procs if sampler is not None else ():
+        sampler.watch(proc.executable, proc.process.pid)
     try:
         if not wait_all([plant], timeout_s=60.0 + steps / 100.0):
             raise RuntimeError('rig did not finish:\n' + plant.log_text()[-2000:])
@@ -95,6 +110,9 @@ def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'def
     if codes[-1] != 0 or not summary.exists():
         raise RuntimeError(f'plant exited with {codes[-1]}:\n' + plant.log_text()[-2000:])
     result = json.loads(summary.read_text())
+    result['steal'] = steal_share(ticks_before, machine_cpu_ticks())
+    if sampler is not None:
+        result['cpu_us_per_step'] = _cpu_per_step(sampler, result['steps_per_s'])
     if recorder is not None:
         closed = [line for line in recorder.log_text().splitlines() if 'closed:' in line]
         result['recorder'] = _per_step_counts(closed[-1]) if closed else 'no close line'
@@ -102,6 +120,31 @@ def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'def
         done = [line for line in analysis.log_text().splitlines() if 'analysis done' in line]
         result['analysis'] = done[-1].split('analysis done', 1)[1].strip() if done else 'no done line'
     return result
+
+
+def _cpu_per_step(sampler: ThreadCpuSampler, steps_per_s: float) -> dict[str, dict[str, float]]:
+    """{process: {thread class: CPU us per step}} over CPU_WINDOW of the plant's life."""
+    first, last = sampler.alive_span('plant_node')
+    start, end = (first + share * (last - first) for share in CPU_WINDOW)
+    seconds, _steal, usage = sampler.window(start, end)
+    steps = steps_per_s * seconds
+    return {process: {kind: cpu_s / steps * 1e6 for kind, cpu_s in kinds.items()}
+            for process, kinds in usage.items()}
+
+
+def print_cpu_table(name: str, runs: list[dict]) -> None:
+    """Median CPU us per step of each process and thread class over `runs` of one variant."""
+    kinds = ('main', 'DDS receive', 'DDS events', 'other')
+    processes = sorted({p for run in runs for p in run})
+    print(f'CPU per step, {name} (median of {len(runs)}; us):')
+    print(f'  {"process":16s} {"all":>6s} ' + ' '.join(f'{k:>11s}' for k in kinds))
+    total = 0.0
+    for process in processes:
+        values = {k: statistics.median(run.get(process, {}).get(k, 0.0) for run in runs) for k in kinds}
+        whole = statistics.median(sum(run.get(process, {}).values()) for run in runs)
+        total += whole
+        print(f'  {process:16s} {whole:6.0f} ' + ' '.join(f'{values[k]:11.0f}' for k in kinds))
+    print(f'  {"all processes":16s} {total:6.0f}')
 
 
 PER_STEP_TOPICS = ('/clock', '/plant/state', '/plant/signals', '/road/profile', '/damper/command')
@@ -123,6 +166,8 @@ def main() -> int:
                         help='also run the loop with the recorder alone and with the analysis alone')
     parser.add_argument('--udp', action='store_true',
                         help='also run the full rig with the observers on UDP (--observer-transport udp)')
+    parser.add_argument('--cpu', action='store_true',
+                        help='print the CPU time per step of each node process and thread class')
     args = parser.parse_args()
     _domain_lock = use_private_domain()  # noqa: F841 - held while the benchmark runs
     print(f'machine: {machine()}; load average before: {os.getloadavg()[0]:.2f}')
@@ -133,17 +178,26 @@ def main() -> int:
     if args.udp:
         variants['full rig, observers on UDP'] = (OBSERVERS, 'udp')
     rates = {name: [] for name in variants}
+    cpu = {name: [] for name in variants}
     for repeat in range(args.repeats):      # interleaved: the machine's load changes between runs
         notes = ''
+        steals = []
         for name, (observers, transport) in variants.items():
             with tempfile.TemporaryDirectory(prefix='skyhook-bench-') as logs:
-                result = run_rig(args.steps, Path(logs), observers, transport)
+                if args.cpu:
+                    with ThreadCpuSampler() as sampler:
+                        result = run_rig(args.steps, Path(logs), observers, transport, sampler)
+                    cpu[name].append(result['cpu_us_per_step'])
+                else:
+                    result = run_rig(args.steps, Path(logs), observers, transport)
             rates[name].append(result['steps_per_s'])
+            steals.append(f'{result["steal"]:.0%}')
             if name == 'full rig':
                 notes = f'; recorder: {result["recorder"]}; analysis: {result["analysis"]}'
         loop = rates['closed loop'][-1]
         print(f'run {repeat + 1}: ' + ', '.join(f'{name} {r[-1]:6.0f} steps/s ({r[-1] / loop:.0%})'
-                                                for name, r in rates.items()) + notes)
+                                                for name, r in rates.items())
+              + f'; steal {" / ".join(steals)}' + notes)
     loops = rates['closed loop']
     loop = statistics.median(loops)
     for name, values in rates.items():
@@ -153,6 +207,9 @@ def main() -> int:
         print(f'median of {args.repeats}: {name} {statistics.median(values):.0f} steps/s against the closed loop\'s '
               f'{loop:.0f}: {statistics.median(values) / loop:.0%}; median of the runs\' ratios {paired:.0%}'
               + (' (target >= 80 %)' if name.startswith('full rig') else ''))
+    for name, runs in cpu.items():
+        if runs:
+            print_cpu_table(name, runs)
     print(f'load average after: {os.getloadavg()[0]:.2f}')
     return 0
 
