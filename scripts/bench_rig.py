@@ -126,7 +126,7 @@ def _cpu_per_step(sampler: ThreadCpuSampler, steps_per_s: float) -> dict[str, di
     """{process: {thread class: CPU us per step}} over CPU_WINDOW of the plant's life."""
     first, last = sampler.alive_span('plant_node')
     start, end = (first + share * (last - first) for share in CPU_WINDOW)
-    seconds, _steal, usage = sampler.window(start, end)
+    seconds, usage = sampler.window(start, end)
     steps = steps_per_s * seconds
     return {process: {kind: cpu_s / steps * 1e6 for kind, cpu_s in kinds.items()}
             for process, kinds in usage.items()}

@@ -45,7 +45,7 @@ class ThreadCpuSampler:
     def __init__(self, period_s: float = 0.1):
         self.period_s = period_s
         self._pids: dict[str, int] = {}
-        self._snapshots: list[tuple[float, tuple[int, int], dict]] = []
+        self._snapshots: list[tuple[float, dict]] = []
         self._last: dict[tuple[str, int], tuple[str, float]] = {}
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name='thread-cpu', daemon=True)
@@ -66,7 +66,7 @@ class ThreadCpuSampler:
         while not self._stop.is_set():
             for name, pid in list(self._pids.items()):
                 self._read_process(name, pid)
-            self._snapshots.append((time.monotonic(), machine_cpu_ticks(), dict(self._last)))
+            self._snapshots.append((time.monotonic(), dict(self._last)))
             self._stop.wait(self.period_s)
 
     def _read_process(self, name: str, pid: int) -> None:
@@ -86,16 +86,16 @@ class ThreadCpuSampler:
 
     def alive_span(self, name: str) -> tuple[float, float] | None:
         """(first, last) monotonic time at which process `name` was seen."""
-        times = [t for t, _ticks, last in self._snapshots if any(key[0] == name for key in last)]
+        times = [t for t, last in self._snapshots if any(key[0] == name for key in last)]
         return (times[0], times[-1]) if times else None
 
-    def window(self, start_s: float, end_s: float) -> tuple[float, float, dict[str, dict[str, float]]]:
-        """(seconds, steal share, {process: {thread class: CPU seconds}}) between two moments."""
+    def window(self, start_s: float, end_s: float) -> tuple[float, dict[str, dict[str, float]]]:
+        """(seconds, {process: {thread class: CPU seconds}}) between two moments."""
         first = min(self._snapshots, key=lambda snap: abs(snap[0] - start_s))
         last = min(self._snapshots, key=lambda snap: abs(snap[0] - end_s))
-        main_comm = {name: comm for (name, tid), (comm, _cpu) in last[2].items() if tid == self._pids.get(name)}
+        main_comm = {name: comm for (name, tid), (comm, _cpu) in last[1].items() if tid == self._pids.get(name)}
         usage: dict[str, dict[str, float]] = defaultdict(lambda: defaultdict(float))
-        for key, (comm, cpu_s) in last[2].items():
-            before = first[2].get(key, (comm, 0.0))[1]
+        for key, (comm, cpu_s) in last[1].items():
+            before = first[1].get(key, (comm, 0.0))[1]
             usage[key[0]][thread_class(comm, main_comm.get(key[0], ''))] += cpu_s - before
-        return last[0] - first[0], steal_share(first[1], last[1]), usage
+        return last[0] - first[0], usage

@@ -46,7 +46,7 @@ def test_a_busy_process_is_counted_and_its_idle_time_is_not():
         time.sleep(0.4)
         idle_to = time.monotonic()
         child.wait()
-    _seconds, _steal, busy = sampler.window(start, idle_from)
-    _seconds, _steal, idle = sampler.window(idle_from, idle_to)
+    _seconds, busy = sampler.window(start, idle_from)
+    _seconds, idle = sampler.window(idle_from, idle_to)
     assert busy_s * 0.9 <= busy['child']['main'] <= busy_s + 0.2, (busy, spun - start)
     assert sum(idle['child'].values()) <= 0.02, idle

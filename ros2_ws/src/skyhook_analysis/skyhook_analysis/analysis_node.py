@@ -109,8 +109,7 @@ class AnalysisNode(Node):
         self._service_responder = ServiceResponder(self)
         self._reader = DirectReader(self, [self._state_sub, self._road_sub, self._signals_sub, self._command_sub,
                                            self._config_sub, self._diagnostics_sub])
-        self._wires = {topic: (topic_wire(topic), names)
-                       for topic, (names, _fields, _counts) in topics.JOINT_STATE_LAYOUTS.items()}
+        self._wires = {topic: topic_wire(topic) for topic in topics.JOINT_STATE_LAYOUTS}
         self._last_stamp = dict.fromkeys(self._wires, -1)
         self._received = dict.fromkeys(self._wires, 0)
         self._last_values = dict.fromkeys(self._wires)
@@ -221,8 +220,8 @@ class AnalysisNode(Node):
         counted as repeated and skipped, not rejected. Values, not bytes: the transport may
         pad a message with bytes that differ.
         """
-        wire, names = self._wires[topic]
-        values, problem = decode_joint_state(wire, raw, names)
+        wire = self._wires[topic]
+        values, problem = decode_joint_state(wire, raw)
         if problem is None and values[0] <= self._last_stamp[topic]:
             if values == self._last_values[topic]:
                 self._repeated[topic] += 1

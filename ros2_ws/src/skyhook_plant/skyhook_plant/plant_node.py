@@ -23,7 +23,7 @@ from .plant_core import PlantConfig, PlantCore, RoadSampleBuffer
 from .quarter_car import ParameterError, require_non_negative, require_positive
 from .ros_io import DirectReader, ServiceResponder, decode_joint_state, ignore, rig_qos, topic_wire
 from .timing import LatenessHistogram
-from .topics import CLOCK, COMMAND_JOINTS, DAMPER_COMMAND, PLANT_SIGNALS, PLANT_STATE, ROAD_JOINTS, ROAD_PROFILE
+from .topics import CLOCK, DAMPER_COMMAND, PLANT_SIGNALS, PLANT_STATE, ROAD_PROFILE
 from .wire import ClockWire
 
 MODES = ('lockstep', 'realtime')
@@ -244,7 +244,7 @@ class PlantNode(Node):
         sub = self._road_sub
         wire = self._road_wire
         while (raw := take(sub)) is not None:
-            sample, problem = decode_joint_state(wire, raw, ROAD_JOINTS)
+            sample, problem = decode_joint_state(wire, raw)
             if problem is None:
                 try:
                     self._road.append(*sample)
@@ -374,7 +374,7 @@ class PlantNode(Node):
 
     def _check_command(self, raw: bytes):
         """(stamp ns, F, vr) of a serialized command, or None (rejected, counted)."""
-        command, problem = decode_joint_state(self._command_wire, raw, COMMAND_JOINTS)
+        command, problem = decode_joint_state(self._command_wire, raw)
         if problem is None:
             return command
         self._reject(DAMPER_COMMAND, problem, command[0])

@@ -69,8 +69,8 @@ class DirectReader:
         self._wait_set.wait(-1 if timeout_s is None else max(0, int(timeout_s * 1e9)))
 
 
-def decode_joint_state(wire, raw: bytes, names: tuple[str, ...]):
-    """(values, problem) of a serialized JointState carrying `wire`'s fields for `names`.
+def decode_joint_state(wire, raw: bytes):
+    """(values, problem) of a serialized JointState carrying `wire`'s fields for its names.
 
     values is (stamp_ns, *values in the wire's slot order); problem is None, or why the
     message is unusable ('undecodable', 'wrong_names', 'wrong_length:<field>',
@@ -85,7 +85,7 @@ def decode_joint_state(wire, raw: bytes, names: tuple[str, ...]):
         except Exception:   # noqa: BLE001 - any undecodable payload is one rejection
             return (-1,), 'undecodable'
         stamp_ns = stamp_to_ns(msg.header.stamp)
-        problem = joint_state_problem(msg, names, wire.fields)
+        problem = joint_state_problem(msg, wire.names, wire.fields)
         if problem is not None:
             return (stamp_ns,), problem
         return (stamp_ns, *[v for field in wire.fields for v in getattr(msg, field)]), None

@@ -95,6 +95,7 @@ class JointStateWire:
         # serialize_message may append up to 8 bytes of tail padding; what a publisher puts
         # on the wire ends with the last field, and strict readers (rosbags) insist on that.
         template = template[:size]
+        self.names = tuple(names)
         self.fields = fields
         self.counts = counts
         self.size = size
