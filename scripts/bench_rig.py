@@ -95,7 +95,8 @@ def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'def
                      'stepped_sine.dwell_s': [duration_s / len(FREQS_HZ)], 'min_subscribers': readers}),
         NodeProcess('skyhook_plant', 'plant_node', logs / 'plant.log',
                     {'duration_s': duration_s, 'damper_mode': 'force', 'summary_file': str(summary),
-                     'min_state_subscribers': readers}),
+                     'min_state_subscribers': readers, 'min_signals_subscribers': len(observers),
+                     'min_clock_subscribers': 1 + ('recorder' in observers)}),
     ]
     plant = procs[-1]
     for proc in procs if sampler is not None else ():

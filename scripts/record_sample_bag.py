@@ -44,7 +44,8 @@ def main() -> int:
     # node sections override paper.yaml's (a plain -p only overrides its /** section)
     overrides = logs / 'sample_overrides.yaml'
     overrides.write_text(yaml.safe_dump({
-        'plant': {'ros__parameters': {'damper_mode': 'force', 'min_state_subscribers': 2}},
+        'plant': {'ros__parameters': {'damper_mode': 'force', 'min_state_subscribers': 2,
+                                      'min_clock_subscribers': 2, 'min_signals_subscribers': 1}},
         'road': {'ros__parameters': {'min_subscribers': 2, 'stepped_sine': {
             'freqs_hz': [float(f) for f in args.freqs_hz], 'dwell_s': [float(args.dwell_s)]}}},
         'controller': {'ros__parameters': {'use_sim_time': True}}}))

@@ -140,6 +140,7 @@ class RecordedRig:
                 'damper_mode': 'force', 'mode': 'lockstep', 'duration_s': float(setup.sim_s),
                 'command_timeout_s': float(setup.command_timeout_s),
                 'min_state_subscribers': 2 + setup.extra_state_subscribers,
+                'min_signals_subscribers': 1, 'min_clock_subscribers': 2,   # recorder; road and recorder
                 'summary_file': str(self.summary_file)}},
             'road': {'ros__parameters': {'min_subscribers': 2, 'use_sim_time': True, 'stepped_sine': {
                 'freqs_hz': [float(f) for f in freqs], 'dwell_s': dwell_s}}},

@@ -96,7 +96,8 @@ def test_signals_are_consistent_with_state(passive_run):
 def test_bad_parameter_is_refused_with_its_name(tmp_path):
     for params, name in [({'period_s': -0.001}, 'period_s'), ({'m1': 0.0}, 'm1'), ({'mode': 'turbo'}, 'mode'),
                          ({'zeta_min': 0.5}, 'zeta_min'), ({'damper_mode': 'magic'}, 'damper_mode'),
-                         ({'m2': 'heavy'}, 'm2'), ({'min_clock_subscribers': -1}, 'min_clock_subscribers')]:
+                         ({'m2': 'heavy'}, 'm2'), ({'min_clock_subscribers': -1}, 'min_clock_subscribers'),
+                         ({'min_signals_subscribers': -1}, 'min_signals_subscribers')]:
         plant = NodeProcess('skyhook_plant', 'plant_node', tmp_path / f'{name}.log', params)
         code = plant.wait(30.0)
         plant.stop()

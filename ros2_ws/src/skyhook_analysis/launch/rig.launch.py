@@ -68,6 +68,8 @@ def _nodes(context):
                              if arg['report_dir'] else ''}
     # The plant and the road wait for their subscribers: analysis, controller, recorder.
     overrides['plant']['min_state_subscribers'] = 1 + (applies_to is not None) + record
+    overrides['plant']['min_signals_subscribers'] = 1 + record   # analysis, recorder
+    overrides['plant']['min_clock_subscribers'] = 1 + record     # road, recorder
     overrides['road']['min_subscribers'] = 2 + record
     overrides['controller']['min_command_subscribers'] = 2 + record   # plant, analysis, recorder
     if record:

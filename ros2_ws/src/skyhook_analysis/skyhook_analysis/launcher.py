@@ -283,8 +283,11 @@ def run(args) -> int:
     if not math.isfinite(duration_s):
         raise LaunchError('the road has no end: give the road a duration_s for a launched run')
     params['plant']['duration_s'] = duration_s
-    # Subscribers the plant and the road wait for: the analysis, the controller, the recorder.
+    # Subscribers the plant and the road wait for: the analysis, the controller, the recorder
+    # (each reader matches each topic on its own, so every recorded topic is waited for).
     params['plant'].setdefault('min_state_subscribers', 1 + with_controller + record)
+    params['plant'].setdefault('min_signals_subscribers', 1 + record)   # the analysis, the recorder
+    params['plant'].setdefault('min_clock_subscribers', 1 + record)     # the road, the recorder
     params['road'].setdefault('min_subscribers', 2 + record)
     if with_controller:   # readers of its commands: the plant, the analysis, the recorder
         params['controller'].setdefault('min_command_subscribers', 2 + record)

@@ -84,6 +84,9 @@ class PlantNode(Node):
             self, 'min_clock_subscribers', 0,
             f'subscribers of {CLOCK} to wait for before step 0 (each reader is matched on its own: '
             f'one that also reads {PLANT_STATE} may still miss the first clocks)')))
+        self._min_signals_subscribers = int(require_non_negative('min_signals_subscribers', declare(
+            self, 'min_signals_subscribers', 0,
+            f'subscribers of {PLANT_SIGNALS} to wait for before step 0 (ignored with publish_signals false)')))
         self._realtime_wait_fraction = float(declare(
             self, 'realtime_command_wait', 0.5,
             'realtime only: fraction of the period to wait for the command answering the state, [0, 1)'))
@@ -480,7 +483,7 @@ class PlantNode(Node):
                 json.dump(summary, handle, indent=2)
 
     def _wait_for_graph(self) -> bool:
-        """Wait for the road, the controller and the state subscribers before step 0."""
+        """Wait for the road, the controller and the state, clock and signals subscribers before step 0."""
         started = time.monotonic()
         while not self._stop:
             missing = []
@@ -492,6 +495,8 @@ class PlantNode(Node):
                 missing.append(f'{self._min_state_subscribers} subscriber(s) of {PLANT_STATE}')
             if self._clock_pub.get_subscription_count() < self._min_clock_subscribers:
                 missing.append(f'{self._min_clock_subscribers} subscriber(s) of {CLOCK}')
+            if self._publish_signals and self._signals_pub.get_subscription_count() < self._min_signals_subscribers:
+                missing.append(f'{self._min_signals_subscribers} subscriber(s) of {PLANT_SIGNALS}')
             if not missing:
                 return True
             self._service_responder.poll()
