@@ -343,6 +343,10 @@ def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0, d1_coeff):
     code, cmin, cmax, tau_steps, h = int(cfg[0]), cfg[1], cfg[2], cfg[3], cfg[4]
     events = 0
     tmp = work[2]
+    # Non-literal mode and flags: numba then compiles _rk4 and _record_event once for all
+    # the calls below, not once per distinct constant argument (a first compile 15 s shorter).
+    free = np.int64(FREE)
+    yes, no = np.bool_(True), np.bool_(False)
     if kk == 0:
         # The road table's last point (2 pi) is not bit-equal to its first (0).
         d1_coeff = np.nan
@@ -354,7 +358,7 @@ def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0, d1_coeff):
     st[LOOK] = look
     if code == PASSIVE:
         reuse = _take_d1(d1_coeff, cfg[8], d0, d1)
-        _rk4(car, cfg, X, hx, hd, st, k, kk, 0.0, 1.0, cfg[8], FREE, d0, d1, reuse)
+        _rk4(car, cfg, X, hx, hd, st, k, kk, 0.0, 1.0, cfg[8], free, d0, d1, reuse)
         return 0, cfg[8]
     if tau_steps > 0.0 and code != PAPER:
         # Switching on the delayed state: locate the instants in the stored history.
@@ -404,10 +408,10 @@ def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0, d1_coeff):
             v1d, v2d = _delayed_vel(hx, hd, st, k, mid, tau_steps, h)
             coeff = cmax if v2d * (v2d - v1d) >= 0.0 else cmin
             if q > 0 and coeff != prev:
-                _record_event(car, cfg, X, hx, hd, st, k, kk, bs[q], coeff, FREE, d1, tmp)
+                _record_event(car, cfg, X, hx, hd, st, k, kk, bs[q], coeff, free, d1, tmp)
             prev = coeff
             reuse = _take_d1(d1_coeff, coeff, d0, d1)
-            _rk4(car, cfg, X, hx, hd, st, k, kk, bs[q], bs[q + 1], coeff, FREE, d0, d1, reuse)
+            _rk4(car, cfg, X, hx, hd, st, k, kk, bs[q], bs[q + 1], coeff, free, d0, d1, reuse)
             d1_coeff = coeff
         return nb_ - 2, d1_coeff
     # Switching on the current state, with Filippov sliding. With a delay (model paper)
@@ -435,7 +439,7 @@ def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0, d1_coeff):
             for i in range(4):
                 X0[i] = X[i]
             reuse = _take_d1(d1_coeff, coeff, d0, d1)
-            _rk4(car, cfg, X, hx, hd, st, k, kk, theta, th_end, coeff, FREE, d0, d1, reuse)
+            _rk4(car, cfg, X, hx, hd, st, k, kk, theta, th_end, coeff, free, d0, d1, reuse)
             d1_coeff = coeff
             vr0 = X0[3] - X0[1]
             vr1 = X[3] - X[1]
@@ -461,7 +465,7 @@ def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0, d1_coeff):
             for i in range(4):
                 X[i] = X0[i]
             # d0 is still the derivative at X0 and theta.
-            _rk4(car, cfg, X, hx, hd, st, k, kk, theta, th_c, coeff, FREE, d0, d1, True)
+            _rk4(car, cfg, X, hx, hd, st, k, kk, theta, th_c, coeff, free, d0, d1, yes)
             theta = th_c
             events += 1
             d1_coeff = np.nan
@@ -496,7 +500,7 @@ def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0, d1_coeff):
             _record_event(car, cfg, X, hx, hd, st, k, kk, theta,
                           cmax if st[1] * st[2] >= 0.0 else cmin, int(st[0]), d1, tmp)
         else:
-            _rk4(car, cfg, X, hx, hd, st, k, kk, theta, th_end, 0.0, mode, d0, d1, False)
+            _rk4(car, cfg, X, hx, hd, st, k, kk, theta, th_end, 0.0, mode, d0, d1, no)
             theta = th_end
             d1_coeff = np.nan
             xin, vin = _road(cfg, kk, theta)
@@ -518,7 +522,7 @@ def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0, d1_coeff):
                     st[2] = st[1] if on_a else -st[1]
                 st[0] = FREE
                 _record_event(car, cfg, X, hx, hd, st, k, kk, theta,
-                              cmax if st[1] * st[2] >= 0.0 else cmin, FREE, d1, tmp)
+                              cmax if st[1] * st[2] >= 0.0 else cmin, free, d1, tmp)
             elif mode == SLIDE_BODY:
                 X[3] = 0.0
                 st[2] = _sign(X[3] - X[1])
