@@ -2,6 +2,7 @@
 
 import json
 import signal
+import time
 
 import numpy as np
 import pytest
@@ -90,3 +91,29 @@ def test_two_controllers_at_once_are_reported_not_mixed(tmp_path):
     first.stop()
     second.stop()
     road.stop()
+
+
+def test_plant_stopped_while_waiting_for_a_command_says_so(tmp_path):
+    """Ctrl-C of a whole rig can reach the plant while it waits for the command that a
+    controller stopped by the same Ctrl-C will never send: a clean stop, reported as one."""
+    with TopicProbe({PLANT_STATE: JointState}) as probe:
+        probe.publisher(JointState, DAMPER_COMMAND)      # a controller that never answers
+        road = NodeProcess('skyhook_plant', 'road_node', tmp_path / 'road.log', ROAD)
+        plant = NodeProcess('skyhook_plant', 'plant_node', tmp_path / 'plant.log', {
+            'damper_mode': 'force', 'command_timeout_s': 60.0, 'min_state_subscribers': 1})
+        assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= 1, 60.0), plant.log_text()
+        assert plant.stop() == 0, plant.log_text()[-2000:]
+        assert road.stop() == 0
+    summary = json.loads(plant.log_text().split('summary ')[-1].splitlines()[0])
+    assert summary['end_reason'] == 'stopped by SIGINT' and summary['steps'] == 0, summary
+
+
+def test_plant_stopped_during_start_up_exits_cleanly(tmp_path):
+    """A Ctrl-C before the road and the controller have come is a stop, not a failure."""
+    plant = NodeProcess('skyhook_plant', 'plant_node', tmp_path / 'plant.log', {'damper_mode': 'force'})
+    deadline = time.monotonic() + 60.0
+    while 'plant ready' not in plant.log_text() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert plant.stop() == 0, plant.log_text()[-2000:]
+    summary = json.loads(plant.log_text().split('summary ')[-1].splitlines()[0])
+    assert summary['end_reason'] == 'stopped by SIGINT during start-up' and summary['steps'] == 0, summary

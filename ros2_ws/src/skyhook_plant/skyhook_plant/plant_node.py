@@ -140,7 +140,11 @@ class PlantNode(Node):
     def run(self) -> int:
         """Run until the duration, the end of the road, a stop signal or a failure."""
         if not self._wait_for_graph():
-            return EXIT_RUNTIME_FAILURE
+            if not self._stop:
+                return EXIT_RUNTIME_FAILURE
+            self._end_reason = f'stopped by {self._stop.signal_name} during start-up'
+            self._finish(0, 0.0)
+            return 0
         self._parameter_announcer.announce()      # for the analysis (see ParameterAnnouncer)
         wall_start = time.monotonic()
         end_ns = round(self._duration_s * 1e9) if self._duration_s > 0 else None
@@ -162,7 +166,9 @@ class PlantNode(Node):
                 return road_status
             hold = self._await_command(t_ns) if self._needs_command else core.damper_hold(None, None)
             if hold is None:
-                return EXIT_RUNTIME_FAILURE if not self._stop else 0
+                if not self._stop:
+                    return EXIT_RUNTIME_FAILURE
+                break
             self._step(t_ns, hold)
         self._end_reason = f'stopped by {self._stop.signal_name}'
         return 0
