@@ -11,6 +11,7 @@ the launch shuts down (the recorder, if any, finalizes its bag).
 """
 
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -19,7 +20,7 @@ import yaml
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
-from launch.event_handlers import OnProcessExit
+from launch.event_handlers import OnProcessExit, OnShutdown
 from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
@@ -43,6 +44,12 @@ ARGUMENTS = [
     ('observer_transport', 'default', 'DDS transport of the recorder and the analysis: default | udp'),
     ('report_dir', 'skyhook_rig_report', 'where the analysis node writes report.md, CSV, PNG ("" = no report)'),
 ]
+
+#: After a Ctrl-C the analysis writes its report (offline replica, DDE, averaging: about a
+#: minute for the main job on a cold cache) and the recorder finalizes its bag; launch's
+#: default of 5 s before SIGTERM and 5 s more before SIGKILL would cut both short.
+OBSERVER_STOP_TIMEOUTS = {'analysis': {'sigterm_timeout': '300', 'sigkill_timeout': '10'},
+                          'recorder': {'sigterm_timeout': '60', 'sigkill_timeout': '10'}}
 
 
 def _nodes(context):
@@ -89,12 +96,15 @@ def _nodes(context):
     params = load_parameters(arg['config'])
     for node, values in overrides.items():
         params.setdefault(node, dict(params['**'])).update(values)
-    merged = write_parameters(Path(tempfile.mkdtemp(prefix='skyhook_rig_')) / 'params.yaml',
-                              {node: params[node] for node in overrides})
-    nodes = [Node(package='skyhook_analysis', executable='recorder', name='recorder', output='screen',
-                  parameters=[merged], additional_env=observer_env)] if record else []
+    merged_dir = Path(tempfile.mkdtemp(prefix='skyhook_rig_'))
+    merged = write_parameters(merged_dir / 'params.yaml', {node: params[node] for node in overrides})
+    # The nodes read the file at start-up; it goes with the launch.
+    nodes = [RegisterEventHandler(OnShutdown(on_shutdown=lambda event, context: shutil.rmtree(merged_dir, True)))]
+    if record:
+        nodes.append(Node(package='skyhook_analysis', executable='recorder', name='recorder', output='screen',
+                          parameters=[merged], additional_env=observer_env, **OBSERVER_STOP_TIMEOUTS['recorder']))
     analysis = Node(package='skyhook_analysis', executable='analysis_node', name='analysis', output='screen',
-                    parameters=[merged], additional_env=observer_env)
+                    parameters=[merged], additional_env=observer_env, **OBSERVER_STOP_TIMEOUTS['analysis'])
     # The analysis finishes (report written) once the plant has gone: then stop the rest,
     # so the recorder finalizes its bag.
     nodes += [
