@@ -29,10 +29,12 @@ req_stamp="$venv/.skyhook-requirements"
 req_hash="$(cat "$root/requirements.txt" "$root/constraints.txt" | sha256sum | cut -d' ' -f1)"
 if [ "$(cat "$req_stamp" 2>/dev/null)" != "$req_hash" ]; then
   echo "setup: installing pinned dependencies into .venv"
-  # uv (pinned in constraints.txt, into the venv) installs the same set about 5x faster
-  # than pip; pip does it where uv cannot be installed.
+  # uv (pinned in constraints.txt, into the venv) installs the same set twice as fast as
+  # pip; pip does it where uv cannot be installed. Bytecode is compiled at install, as pip
+  # does: every node and test process imports rclpy and numpy, and a caller's
+  # PYTHONDONTWRITEBYTECODE would otherwise make each of them compile the sources anew.
   if "$venv/bin/python" -m pip install --quiet --disable-pip-version-check uv -c "$root/constraints.txt" >/dev/null 2>&1; then
-    "$venv/bin/uv" pip install --quiet --python "$venv/bin/python" \
+    "$venv/bin/uv" pip install --quiet --compile-bytecode --python "$venv/bin/python" \
       -r "$root/requirements.txt" -c "$root/constraints.txt"
   else
     echo "setup: uv not available, installing with pip"
