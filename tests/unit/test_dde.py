@@ -1,6 +1,8 @@
 """Offline delayed-system numerics: exact passive response, convergence, invariants, traps."""
 
 import math
+import subprocess
+import sys
 
 import numba
 import numpy as np
@@ -8,7 +10,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from skyhook_analysis.averaging import solve_steady_state
-from skyhook_analysis.dde import _lanes, DdeOptions, floquet_multipliers, simulate_dde_batch
+from skyhook_analysis.dde import PRECOMPILE_COMMAND, _lanes, DdeOptions, floquet_multipliers, simulate_dde_batch
 from skyhook_analysis.models import DamperLaw
 from skyhook_controller.laws import skyhook_on_off_coefficient
 from skyhook_plant.quarter_car import (ParameterError, QuarterCarParams, accelerations,
@@ -221,3 +223,9 @@ def test_step_halving_check_reports_the_change_of_both_measures():
     check = step_halving_check(PAPER, DamperLaw('force', 0.01), [2.0, 9.0], 0.01, STEADY)
     assert check.fine.step_s[0] == pytest.approx(check.coarse.step_s[0] / 2, rel=0.05)
     assert 0.0 < check.worst < 1e-4
+
+
+def test_the_precompile_command_runs():
+    """The analysis node starts it with its output discarded: a broken one would go unseen."""
+    proc = subprocess.run([sys.executable, *PRECOMPILE_COMMAND], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]

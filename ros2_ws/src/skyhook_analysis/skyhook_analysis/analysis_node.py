@@ -12,6 +12,8 @@ ride metrics on /analysis/ride and its status on /diagnostics. When the plant ha
 from __future__ import annotations
 
 import math
+import os
+import subprocess
 import sys
 import time
 from collections import deque
@@ -32,6 +34,7 @@ from skyhook_plant.node_support import (ERROR, OK, WARN, DiagnosticsPublisher, P
 from skyhook_plant.quarter_car import ParameterError, QuarterCarParams, require_non_negative, require_positive
 from skyhook_plant.ros_io import DirectReader, ServiceResponder, decode_joint_state, ignore, rig_qos, topic_wire
 
+from .dde import PRECOMPILE_COMMAND
 from .live_analysis import AnalysisSettings, DelayMeter, DwellResult, LiveAnalyzer
 from .rig_configuration import Predictions, RigConfiguration, configuration_problem, dwell_comparison
 from .rig_report import write_report
@@ -41,6 +44,7 @@ WATCHED_STATUS = ('skyhook_plant: plant', 'skyhook_controller: controller')
 # What the analysis reads, as the rig publishes it: topic -> (joint names, array fields, values per field).
 ROAD_PARAMETER_WAIT_S = 5.0   # the road's parameters are optional: wait this much longer for them, s
 BATCH_PERIOD_S = 0.02      # the loop drains its subscriptions this often (fewer wake-ups than one per message)
+PRECOMPILE_WAIT_S = 300.0   # longest the report waits for the background compile of the DDE kernel, s
 SIGNAL_BODY, SIGNAL_STROKE, SIGNAL_TYRE = (topics.SIGNAL_NAMES.index(n) for n in
                                            ('body_acceleration', 'suspension_stroke', 'tyre_dynamic_force'))
 
@@ -134,8 +138,38 @@ class AnalysisNode(Node):
         # road's and the plant's exit flush give up, and lose what it had not taken).
         self._solver = ThreadPoolExecutor(max_workers=1, thread_name_prefix='averaging')
         self._solving: deque = deque()
+        self._precompile = self._start_precompile() if self._report_dir and self._offline_reference else None
         self.get_logger().info(f'analysis ready: configuration from {self._source}, '
                                f'report {"to " + self._report_dir if self._report_dir else "off"}')
+
+    def _start_precompile(self):
+        """Compile the report's DDE kernel now, at the lowest priority, while the run goes on.
+
+        On a cold numba cache that takes about 40 s, which the report would otherwise
+        add at the end; on a warm one it is a 2 s load. A process of its own, not a
+        thread: a low-priority thread holding the GIL would stall the loop that drains.
+        """
+        try:
+            process = subprocess.Popen([sys.executable, *PRECOMPILE_COMMAND], stdin=subprocess.DEVNULL,
+                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        except OSError as err:
+            self.get_logger().warn(f'DDE kernel not precompiled ({err}); the report compiles it')
+            return None
+        try:
+            os.setpriority(os.PRIO_PROCESS, process.pid, 19)
+        except OSError:
+            pass
+        return process
+
+    def _await_precompile(self) -> None:
+        """Let a precompile still running finish (it is ahead of a compile of our own)."""
+        if self._precompile is None or self._precompile.poll() is not None:
+            return
+        try:
+            self._precompile.wait(timeout=PRECOMPILE_WAIT_S)
+        except subprocess.TimeoutExpired:
+            self._precompile.kill()
+            self._precompile.wait()
 
     # -- configuration ------------------------------------------------------------------
 
@@ -372,6 +406,7 @@ class AnalysisNode(Node):
         self.get_logger().info(f'analysis done ({end_reason or "stopped by " + self._stop.signal_name}): '
                                f'{len(self._results)} dwells measured')
         if self._report_dir:
+            self._await_precompile()
             report = write_report(Path(self._report_dir), self._config, self._results,
                                   self._analyzer.ride_summary(), self._delay, self.settings,
                                   offline_reference=self._offline_reference,
@@ -383,6 +418,9 @@ class AnalysisNode(Node):
 
     def destroy_node(self):
         self._solver.shutdown(wait=False, cancel_futures=True)
+        if self._precompile is not None and self._precompile.poll() is None:
+            self._precompile.kill()
+            self._precompile.wait()
         if self._fetcher is not None:
             self._fetcher.close()
         return super().destroy_node()
