@@ -143,7 +143,7 @@ class AnalysisNode(Node):
                                f'report {"to " + self._report_dir if self._report_dir else "off"}')
 
     def _start_precompile(self):
-        """Compile the report's DDE kernel now, at the lowest priority, while the run goes on.
+        """Compile the report's DDE kernel now, at idle priority, while the run goes on.
 
         On a cold numba cache that takes about 40 s, which the report would otherwise
         add at the end; on a warm one it is a 2 s load. A process of its own, not a
@@ -155,10 +155,13 @@ class AnalysisNode(Node):
         except OSError as err:
             self.get_logger().warn(f'DDE kernel not precompiled ({err}); the report compiles it')
             return None
-        try:
-            os.setpriority(os.PRIO_PROCESS, process.pid, 19)
-        except OSError:
-            pass
+        try:    # SCHED_IDLE: it runs only on a core nothing else wants (nice 19 slowed the plant)
+            os.sched_setscheduler(process.pid, os.SCHED_IDLE, os.sched_param(0))
+        except (AttributeError, OSError):
+            try:
+                os.setpriority(os.PRIO_PROCESS, process.pid, 19)
+            except OSError:
+                pass
         return process
 
     def _await_precompile(self) -> None:
