@@ -25,7 +25,8 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from skyhook_analysis.launcher import OBSERVER_TRANSPORT_ENV, delay_model_settings, load_parameters, write_parameters
+from skyhook_analysis.launcher import (OBSERVER_TRANSPORT_ENV, delay_model_settings, load_parameters, reader_counts,
+                                       write_parameters)
 
 ARGUMENTS = [
     ('config', os.path.join(get_package_share_directory('skyhook_analysis'), 'config', 'paper.yaml'),
@@ -73,12 +74,9 @@ def _nodes(context):
     record = arg['record'].lower() in ('true', '1', 'yes')
     overrides['analysis'] = {'use_sim_time': True, 'report_dir': os.path.abspath(arg['report_dir'])
                              if arg['report_dir'] else ''}
-    # The plant and the road wait for their subscribers: analysis, controller, recorder.
-    overrides['plant']['min_state_subscribers'] = 1 + (applies_to is not None) + record
-    overrides['plant']['min_signals_subscribers'] = 1 + record   # analysis, recorder
-    overrides['plant']['min_clock_subscribers'] = 1 + record     # road, recorder
-    overrides['road']['min_subscribers'] = 2 + record
-    overrides['controller']['min_command_subscribers'] = 2 + record   # plant, analysis, recorder
+    # The plant, the road and the controller wait for their readers, as the launcher has them.
+    for node, counts in reader_counts(applies_to is not None, record).items():
+        overrides[node].update(counts)
     if record:
         overrides['recorder'] = {'use_sim_time': True, 'output': os.path.abspath(arg['bag'])}
     if arg['freqs_hz']:

@@ -171,6 +171,10 @@ class AnalysisNode(Node):
         try:
             self._precompile.wait(timeout=PRECOMPILE_WAIT_S)
         except subprocess.TimeoutExpired:
+            self._stop_precompile()
+
+    def _stop_precompile(self) -> None:
+        if self._precompile is not None and self._precompile.poll() is None:
             self._precompile.kill()
             self._precompile.wait()
 
@@ -421,9 +425,7 @@ class AnalysisNode(Node):
 
     def destroy_node(self):
         self._solver.shutdown(wait=False, cancel_futures=True)
-        if self._precompile is not None and self._precompile.poll() is None:
-            self._precompile.kill()
-            self._precompile.wait()
+        self._stop_precompile()
         if self._fetcher is not None:
             self._fetcher.close()
         return super().destroy_node()

@@ -52,6 +52,23 @@ READY_TIMEOUT_S = 60.0
 REPORT_TIMEOUT_S = 600.0   # the analysis node's report includes the offline numerics
 
 
+def reader_counts(with_controller: bool, record: bool) -> dict:
+    """node -> {parameter: readers to wait for before starting}, for a rig with the analysis.
+
+    Each reader matches each topic on its own, so every topic a reader needs from step 0
+    is waited for: /plant/state (analysis, controller, recorder), /plant/signals (analysis,
+    recorder), /clock (road, recorder), /road/profile (plant, analysis, recorder) and
+    /damper/command (plant, analysis, recorder).
+    """
+    counts = {'plant': {'min_state_subscribers': 1 + with_controller + record,
+                        'min_signals_subscribers': 1 + record,
+                        'min_clock_subscribers': 1 + record},
+              'road': {'min_subscribers': 2 + record}}
+    if with_controller:
+        counts['controller'] = {'min_command_subscribers': 2 + record}
+    return counts
+
+
 def delay_model_settings() -> dict:
     """delay model name -> (controller delay_applies_to, plant damper_mode); 'passive' has no controller."""
     from skyhook_controller.controller_core import DELAY_MODELS
@@ -283,14 +300,10 @@ def run(args) -> int:
     if not math.isfinite(duration_s):
         raise LaunchError('the road has no end: give the road a duration_s for a launched run')
     params['plant']['duration_s'] = duration_s
-    # Subscribers the plant and the road wait for: the analysis, the controller, the recorder
-    # (each reader matches each topic on its own, so every recorded topic is waited for).
-    params['plant'].setdefault('min_state_subscribers', 1 + with_controller + record)
-    params['plant'].setdefault('min_signals_subscribers', 1 + record)   # the analysis, the recorder
-    params['plant'].setdefault('min_clock_subscribers', 1 + record)     # the road, the recorder
-    params['road'].setdefault('min_subscribers', 2 + record)
-    if with_controller:   # readers of its commands: the plant, the analysis, the recorder
-        params['controller'].setdefault('min_command_subscribers', 2 + record)
+    # Readers the plant, the road and the controller wait for (a value given by the user stays).
+    for node, counts in reader_counts(with_controller, record).items():
+        for name, count in counts.items():
+            params[node].setdefault(name, count)
 
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
