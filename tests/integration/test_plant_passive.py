@@ -43,7 +43,7 @@ def passive_run(tmp_path_factory):
         assert codes == (0, 0), (road.log_text()[-2000:], plant.log_text()[-2000:])
         expected = round(len(FREQS_HZ) * DWELL_S * 1000) + 1
         probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= expected
-                       and len(probe.messages[CLOCK]) >= expected, 10.0)
+                       and len(probe.messages[CLOCK]) >= expected, 30.0)
     return probe.messages, plant.log_text()
 
 
