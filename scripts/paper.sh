@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# skyhook-paper: reproduce the paper's figures (averaging, delayed numerics, stability,
+# paper_figures: reproduce the paper's figures (averaging, delayed numerics, stability,
 # Floquet comparison) into out/paper, or --out DIR. Sets itself up first.
 # Example: bash scripts/paper.sh --delay-model paper --tau-s 0.01 --quick
 set -euo pipefail

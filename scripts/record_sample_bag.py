@@ -23,7 +23,7 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 import yaml  # noqa: E402
 from ament_index_python.packages import get_package_share_directory  # noqa: E402
 
-from skyhook_analysis.node_processes import NodeProcess, find_executable, wait_all  # noqa: E402
+from skyhook_bringup.node_processes import NodeProcess, find_executable, wait_all  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -38,7 +38,7 @@ def main() -> int:
         print(f'error: {args.output} exists already, not overwriting', file=sys.stderr)
         return 2
     find_executable('skyhook_controller', 'controller_node')
-    params_file = Path(get_package_share_directory('skyhook_analysis')) / 'config' / 'paper.yaml'
+    params_file = Path(get_package_share_directory('skyhook_bringup')) / 'config' / 'paper.yaml'
     logs = Path(tempfile.mkdtemp(prefix='sample_bag_'))
     ready = logs / 'recorder.ready'
     # node sections override paper.yaml's (a plain -p only overrides its /** section)
@@ -54,7 +54,7 @@ def main() -> int:
     # the controller's commands; plant and road wait for their subscribers (recorder included)
     controller = NodeProcess('skyhook_controller', 'controller_node', logs / 'controller.log', params_files=files,
                              node_name='controller')
-    recorder = NodeProcess('skyhook_analysis', 'recorder', logs / 'recorder.log',
+    recorder = NodeProcess('skyhook_recording', 'recorder_node', logs / 'recorder.log',
                            {'output': str(args.output), 'use_sim_time': True, 'ready_file': str(ready),
                             'ready_topics': ['/damper/command']})
     while not ready.exists():

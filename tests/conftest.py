@@ -15,7 +15,7 @@ _DOMAIN_LOCK = None
 def pytest_configure(config):
     """Claim a ROS_DOMAIN_ID no other test run on this machine holds, for the whole run."""
     global _DOMAIN_LOCK
-    from skyhook_analysis.node_processes import TEST_DOMAIN_IDS, claim_domain_id
+    from skyhook_bringup.node_processes import TEST_DOMAIN_IDS, claim_domain_id
     domain_id, _DOMAIN_LOCK = claim_domain_id(TEST_DOMAIN_IDS)
     os.environ['ROS_DOMAIN_ID'] = str(domain_id)
 
@@ -29,7 +29,7 @@ def ros_domain_id() -> int:
 @pytest.fixture(autouse=True)
 def _stop_leftover_node_processes(monkeypatch):
     """Stop every node process a test started, also when the test failed before stopping it."""
-    from skyhook_analysis.node_processes import NodeProcess
+    from skyhook_bringup.node_processes import NodeProcess
 
     started = []
     original_init = NodeProcess.__init__

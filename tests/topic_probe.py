@@ -8,7 +8,7 @@ import time
 import rclpy
 from rclpy.node import Node
 
-from skyhook_plant.ros_io import DirectReader, ignore, rig_qos
+from skyhook_common.ros import DirectReader, ignore, rig_qos
 
 
 class TopicProbe:

@@ -8,9 +8,14 @@ from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 from topic_probe import TopicProbe, last_status
 
-from skyhook_analysis.node_processes import NodeProcess
-from skyhook_plant.topics import ANALYSIS_TRANSMISSIBILITY, DIAGNOSTICS, PLANT_STATE, ROAD_PROFILE, \
-    TRANSMISSIBILITY_FIELDS
+from skyhook_bringup.node_processes import NodeProcess
+from skyhook_common.topics import (
+    ANALYSIS_TRANSMISSIBILITY,
+    DIAGNOSTICS,
+    PLANT_STATE,
+    ROAD_PROFILE,
+    TRANSMISSIBILITY_FIELDS,
+)
 
 pytestmark = pytest.mark.integration
 

@@ -6,11 +6,11 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.duration import Duration
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-
-from skyhook_analysis.node_processes import NodeProcess, wait_all
-from skyhook_plant.ros_io import set_stamp
-from skyhook_plant.topics import CLOCK, DIAGNOSTICS, PLANT_SIGNALS, PLANT_STATE, ROAD_PROFILE
 from topic_probe import TopicProbe, last_status
+
+from skyhook_bringup.node_processes import NodeProcess, wait_all
+from skyhook_common.stamps import set_stamp
+from skyhook_common.topics import CLOCK, DIAGNOSTICS, PLANT_SIGNALS, PLANT_STATE, ROAD_PROFILE
 
 pytestmark = pytest.mark.integration
 

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
-
-from skyhook_analysis.node_processes import NodeProcess, wait_all
-from skyhook_plant.ros_io import set_stamp, stamp_to_ns
-from skyhook_plant.topics import DAMPER_COMMAND, DIAGNOSTICS, PLANT_STATE, ROAD_PROFILE
 from topic_probe import TopicProbe, last_status
+
+from skyhook_bringup.node_processes import NodeProcess, wait_all
+from skyhook_common.stamps import set_stamp, stamp_to_ns
+from skyhook_common.topics import DAMPER_COMMAND, DIAGNOSTICS, PLANT_STATE, ROAD_PROFILE
 
 pytestmark = pytest.mark.integration
 

@@ -2,23 +2,22 @@
 
 The rig must not depend on its recorder: the plant reaches its duration under control
 and the controller answers every state. What the recorder wrote before it went is
-intact: after SIGINT a finished bag, after SIGKILL one that rebuild_metadata completes
+intact: after SIGINT a finished bag, after SIGKILL one that bag_rebuild completes
 up to its last chunk; either way each topic in the bag is a gapless prefix of what the
 rig published.
 """
 
 import signal
 
-import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
-
-from skyhook_analysis import bag_tools
-from skyhook_analysis.bag import BagError, BagReader, leading_time_ns, read_metadata_file
-from skyhook_plant.ros_io import stamp_to_ns
-from skyhook_plant.topics import CLOCK, DAMPER_COMMAND, PLANT_SIGNALS, PLANT_STATE
 from soak import RecordedRig, RigSetup
 from topic_probe import TopicProbe
+
+from skyhook_common.stamps import stamp_to_ns
+from skyhook_common.topics import CLOCK, DAMPER_COMMAND, PLANT_SIGNALS, PLANT_STATE
+from skyhook_recording import BagError, BagReader, leading_time_ns, read_metadata_file
+from skyhook_recording.verbs import rebuild as bag_rebuild
 
 pytestmark = pytest.mark.integration
 
@@ -88,7 +87,8 @@ def check_bag_is_a_prefix(bag, probed):
                         for msg in map(reader.decode, reader.messages([topic]))]
             seen = [(stamp, values) for stamp, values in recorded if stamp in live]
             assert len(seen) >= len(recorded) - 100, f'{topic}: the probe saw the recorded run'
-            assert all(live[stamp] == values for stamp, values in seen), f'{topic}: the bag holds what crossed the topic'
+            assert all(live[stamp] == values for stamp, values in seen), \
+                f'{topic}: the bag holds what crossed the topic'
     return counts
 
 
@@ -108,8 +108,8 @@ def test_recorder_sigkill_mid_run_leaves_a_bag_rebuilt_to_its_last_chunk_and_the
     assert recorder_code == -signal.SIGKILL
     check_rig_carried_on(rig, codes, probed)
     assert not (rig.bag / 'metadata.yaml').exists()
-    with pytest.raises(BagError, match='rebuild_metadata'):
+    with pytest.raises(BagError, match='bag_rebuild'):
         BagReader(rig.bag).open()
-    assert bag_tools.rebuild_main([str(rig.bag)]) == 0
+    assert bag_rebuild.main([str(rig.bag)]) == 0
     assert read_metadata_file(rig.bag)['custom_data']['rebuilt_from_truncated'] == 'true'
     check_bag_is_a_prefix(rig.bag, probed)

@@ -12,10 +12,10 @@ from pathlib import Path
 
 import pytest
 from sensor_msgs.msg import JointState
-
-from skyhook_analysis.node_processes import NodeProcess
-from skyhook_plant.topics import DAMPER_COMMAND, PLANT_STATE, ROAD_PROFILE
 from topic_probe import TopicProbe
+
+from skyhook_bringup.node_processes import NodeProcess
+from skyhook_common.topics import DAMPER_COMMAND, PLANT_STATE, ROAD_PROFILE
 
 pytestmark = pytest.mark.integration
 
@@ -24,7 +24,7 @@ BAG_ROAD_SAMPLES = 8501
 
 
 def road_replay(tmp_path, **parameters):
-    return NodeProcess('skyhook_analysis', 'replay', tmp_path / 'replay.log', {
+    return NodeProcess('skyhook_recording', 'replay_node', tmp_path / 'replay.log', {
         'bag': str(SAMPLE_BAG), 'topics': [ROAD_PROFILE], 'publish_clock': False, **parameters})
 
 
@@ -67,7 +67,7 @@ def test_lockstep_replay_fails_when_the_controller_it_feeds_is_killed(tmp_path):
     with TopicProbe({DAMPER_COMMAND: JointState}) as probe:
         assert probe.wait_for(lambda: probe.publisher_count(DAMPER_COMMAND) >= 1, 60.0)
         # rate 1: paced at real time as well as by the answers, 8 s for the bag
-        replay = NodeProcess('skyhook_analysis', 'replay', tmp_path / 'replay.log', {
+        replay = NodeProcess('skyhook_recording', 'replay_node', tmp_path / 'replay.log', {
             'bag': str(SAMPLE_BAG), 'topics': [PLANT_STATE], 'rate': 1.0, 'lockstep_topic': PLANT_STATE,
             'lockstep_reply_topic': DAMPER_COMMAND, 'reply_timeout_s': 2.0})
         assert probe.wait_for(lambda: len(probe.messages[DAMPER_COMMAND]) >= 2000, 120.0), replay.log_text()
@@ -78,7 +78,7 @@ def test_lockstep_replay_fails_when_the_controller_it_feeds_is_killed(tmp_path):
 
 
 def test_replay_refuses_a_missing_bag_and_stops_at_a_corrupt_chunk(tmp_path):
-    replay = NodeProcess('skyhook_analysis', 'replay', tmp_path / 'missing.log', {'bag': str(tmp_path / 'nope')})
+    replay = NodeProcess('skyhook_recording', 'replay_node', tmp_path / 'missing.log', {'bag': str(tmp_path / 'nope')})
     assert replay.wait(60.0) == 2
     assert 'no such bag' in replay.log_text()
     corrupt = tmp_path / 'corrupt'
@@ -87,7 +87,7 @@ def test_replay_refuses_a_missing_bag_and_stops_at_a_corrupt_chunk(tmp_path):
     middle = len(data) // 2
     data[middle:middle + 64] = bytes(b ^ 0xFF for b in data[middle:middle + 64])   # inside a chunk
     (corrupt / 'corrupt_0.mcap').write_bytes(bytes(data))
-    replay = NodeProcess('skyhook_analysis', 'replay', tmp_path / 'corrupt.log', {
+    replay = NodeProcess('skyhook_recording', 'replay_node', tmp_path / 'corrupt.log', {
         'bag': str(corrupt), 'rate': 0.0, 'min_subscribers': 0})
     assert replay.wait(60.0) == 3, replay.log_text()
     assert 'playing' in replay.log_text() and f'error: {corrupt} is corrupt' in replay.log_text()

@@ -8,11 +8,11 @@ included), message by message. The plant-only version is test_plant_determinism.
 
 import numpy as np
 import pytest
-
-from skyhook_analysis.bag import BagReader, leading_time_ns
-from skyhook_analysis.node_processes import wait_all
-from skyhook_plant.topics import DAMPER_COMMAND, PLANT_STATE
 from soak import RecordedRig, RigSetup
+
+from skyhook_bringup.node_processes import wait_all
+from skyhook_common.topics import DAMPER_COMMAND, PLANT_STATE
+from skyhook_recording import BagReader, leading_time_ns
 
 pytestmark = pytest.mark.integration
 

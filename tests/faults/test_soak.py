@@ -1,4 +1,4 @@
-"""A short soak (scripts/soak.py, 60 s of sim time) and the soak's checks failing when they should.
+"""A short soak (benchmarks/soak.py, 60 s of sim time) and the soak's checks failing when they should.
 
 The long run (an hour of sim time) is not for CI; its figures are in the README.
 """
@@ -6,7 +6,6 @@ The long run (an hour of sim time) is not for CI; its figures are in the README.
 import csv
 
 import pytest
-
 import soak
 
 pytestmark = pytest.mark.integration
@@ -70,7 +69,7 @@ def _stamped_bag(path, state_stamps_and_x):
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
 
-    from skyhook_analysis.bag import BagWriter
+    from skyhook_recording import BagWriter
     with BagWriter(path) as writer:
         ids = {topic: writer.add_topic(topic, 'sensor_msgs/msg/JointState') for topic in ('/plant/state',
                                                                                          '/damper/command')}

@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from skyhook_analysis.node_processes import NodeProcess
+from skyhook_bringup.node_processes import NodeProcess
 
 SYNTHETIC_RIG = Path(__file__).with_name('synthetic_rig.py')
 
@@ -17,7 +17,7 @@ def start_recorder(output: Path, log_dir: Path, wait: bool = True, **parameters)
     """The recorder, started and (wait) ready: its ready file exists."""
     ready = log_dir / f'{output.name}.ready'
     params = {'output': str(output), 'use_sim_time': True, 'ready_file': str(ready), **parameters}
-    recorder = NodeProcess('skyhook_analysis', 'recorder', log_dir / f'{output.name}.recorder.log', params)
+    recorder = NodeProcess('skyhook_recording', 'recorder_node', log_dir / f'{output.name}.recorder.log', params)
     if wait:
         deadline = time.monotonic() + 30.0
         while not ready.exists():
@@ -43,6 +43,6 @@ def start_synthetic_rig(*args: str) -> subprocess.Popen:
 
 def tool(executable: str, *args: str) -> subprocess.CompletedProcess:
     """Run one of skyhook_analysis's command-line tools (as `ros2 run` would)."""
-    from skyhook_analysis.node_processes import find_executable
+    from skyhook_bringup.node_processes import find_executable
     return subprocess.run([str(find_executable('skyhook_analysis', executable)), *args], capture_output=True,
                           text=True, timeout=120)

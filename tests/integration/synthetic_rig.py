@@ -20,7 +20,8 @@ from rclpy.duration import Duration  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
-from skyhook_plant.ros_io import rig_qos, set_stamp  # noqa: E402
+from skyhook_common.ros import rig_qos
+from skyhook_common.stamps import set_stamp
 
 
 def main() -> int:

@@ -14,17 +14,17 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
+from topic_probe import TopicProbe
 
-from skyhook_analysis.discrete_rig import simulate, steady_amplitude
-from skyhook_analysis.node_processes import NodeProcess, wait_all
+from skyhook_analysis.numerics.replica import simulate, steady_amplitude
+from skyhook_bringup.node_processes import NodeProcess, wait_all
+from skyhook_common.stamps import stamp_to_ns
+from skyhook_common.topics import DAMPER_COMMAND, DIAGNOSTICS, PLANT_SIGNALS, PLANT_STATE, SIGNAL_NAMES
+from skyhook_common.vehicle import QuarterCarParams
 from skyhook_controller.delay_queue import DelayConfig
 from skyhook_controller.laws import make_law, skyhook_on_off_coefficient
 from skyhook_plant.plant_core import PlantConfig
-from skyhook_plant.quarter_car import QuarterCarParams
 from skyhook_plant.road import HarmonicRoad, SteppedSineRoad
-from skyhook_plant.ros_io import stamp_to_ns
-from skyhook_plant.topics import DAMPER_COMMAND, DIAGNOSTICS, PLANT_SIGNALS, PLANT_STATE, SIGNAL_NAMES
-from topic_probe import TopicProbe
 
 pytestmark = pytest.mark.integration
 

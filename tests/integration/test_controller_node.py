@@ -11,13 +11,14 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 
-from skyhook_analysis.node_processes import NodeProcess
+from skyhook_bringup.node_processes import NodeProcess
+from skyhook_common import topics
+from skyhook_common.ros import DirectReader, ignore, rig_qos
+from skyhook_common.stamps import set_stamp, stamp_to_ns
+from skyhook_common.vehicle import QuarterCarParams
 from skyhook_controller.controller_core import ControllerCore
 from skyhook_controller.delay_queue import DelayConfig
 from skyhook_controller.laws import make_law
-from skyhook_plant import topics
-from skyhook_plant.quarter_car import QuarterCarParams
-from skyhook_plant.ros_io import DirectReader, ignore, rig_qos, set_stamp, stamp_to_ns
 
 pytestmark = pytest.mark.integration
 H = 1_000_000

@@ -7,10 +7,10 @@ import math
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-
-from skyhook_analysis.node_processes import NodeProcess, wait_all
-from skyhook_plant.topics import DIAGNOSTICS
 from topic_probe import TopicProbe
+
+from skyhook_bringup.node_processes import NodeProcess, wait_all
+from skyhook_common.topics import DIAGNOSTICS
 
 pytestmark = pytest.mark.integration
 

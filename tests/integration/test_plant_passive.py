@@ -4,13 +4,14 @@ import math
 
 import numpy as np
 import pytest
-from sensor_msgs.msg import JointState
 from rosgraph_msgs.msg import Clock
-
-from skyhook_analysis.node_processes import NodeProcess, find_executable, wait_all
-from skyhook_plant.quarter_car import QuarterCarParams, passive_transmissibility
-from skyhook_plant.topics import CLOCK, PLANT_SIGNALS, PLANT_STATE, ROAD_PROFILE, SIGNAL_NAMES
+from sensor_msgs.msg import JointState
 from topic_probe import TopicProbe
+
+from skyhook_bringup.node_processes import NodeProcess, find_executable, wait_all
+from skyhook_common.topics import CLOCK, PLANT_SIGNALS, PLANT_STATE, ROAD_PROFILE, SIGNAL_NAMES
+from skyhook_common.vehicle import QuarterCarParams
+from skyhook_plant.quarter_car import passive_transmissibility
 
 pytestmark = pytest.mark.integration
 

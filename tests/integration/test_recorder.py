@@ -11,12 +11,12 @@ import pytest
 import yaml
 from mcap.reader import NonSeekingReader, make_reader
 from mcap_ros2.decoder import DecoderFactory
+from recording_helpers import run_synthetic_rig, start_recorder, start_synthetic_rig, tool
 from rosbags.rosbag2 import Reader as RosbagsReader
 from rosbags.typesys import Stores, get_typestore
 
-from skyhook_analysis.bag import BagError, BagReader, leading_time_ns
-from skyhook_analysis.node_processes import NodeProcess, find_executable
-from recording_helpers import run_synthetic_rig, start_recorder, start_synthetic_rig, tool
+from skyhook_bringup.node_processes import NodeProcess, find_executable
+from skyhook_recording import BagError, BagReader, leading_time_ns
 
 pytestmark = pytest.mark.integration
 
@@ -132,7 +132,7 @@ def test_sigkill_leaves_a_file_readable_to_its_last_chunk_and_rebuild_completes_
     rig.communicate(timeout=30)
     assert mcap_file.stat().st_size >= 100_000
     assert not (bag / 'metadata.yaml').exists()
-    with pytest.raises(BagError, match='rebuild_metadata'):
+    with pytest.raises(BagError, match='bag_rebuild'):
         BagReader(bag).open()
     # readable as it is: a plain streaming read gets every complete chunk's messages
     streamed = 0
@@ -143,7 +143,7 @@ def test_sigkill_leaves_a_file_readable_to_its_last_chunk_and_rebuild_completes_
         except Exception:   # the chunk the kill cut off
             pass
     assert streamed > 0
-    done = tool('rebuild_metadata', str(bag))
+    done = tool('bag_rebuild', str(bag))
     assert done.returncode == 0, done.stderr
     assert 'recovered' in done.stdout
     with BagReader(bag) as reader:
@@ -157,7 +157,7 @@ def test_sigkill_leaves_a_file_readable_to_its_last_chunk_and_rebuild_completes_
 
 
 def run_recorder(tmp_path, name, params, prefix=()):
-    command = [*prefix, str(find_executable('skyhook_analysis', 'recorder')), '--ros-args']
+    command = [*prefix, str(find_executable('skyhook_recording', 'recorder_node')), '--ros-args']
     for key, value in params.items():
         command += ['-p', f'{key}:={value}']
     return subprocess.run(command, capture_output=True, text=True, timeout=60, cwd=tmp_path)
@@ -180,7 +180,7 @@ def test_existing_output_unknown_type_and_bad_parameter_are_refused(tmp_path):
 def test_full_disk_stops_with_an_error_and_no_complete_bag(tmp_path):
     bag = tmp_path / 'full'
     ready = tmp_path / 'full.ready'
-    exe = find_executable('skyhook_analysis', 'recorder')
+    exe = find_executable('skyhook_recording', 'recorder_node')
     # a 64 KiB file size limit stands in for a full disk (writes fail with EFBIG)
     command = ['bash', '-c', f'ulimit -f 64; trap "" XFSZ; exec {exe} --ros-args -p output:={bag} '
                f'-p use_sim_time:=true -p ready_file:={ready} -p "topics:=[/clock,/plant/state]" '
@@ -200,7 +200,7 @@ def test_full_disk_stops_with_an_error_and_no_complete_bag(tmp_path):
     assert code == 3, out
     assert 'File too large' in out and 'incomplete' in out
     assert not (bag / 'metadata.yaml').exists()
-    done = tool('rebuild_metadata', str(bag))   # what was written before the failure is recoverable
+    done = tool('bag_rebuild', str(bag))   # what was written before the failure is recoverable
     assert done.returncode == 0 and 'recovered' in done.stdout, done.stderr
     with BagReader(bag) as reader:
         assert reader.message_count > 0
@@ -232,7 +232,7 @@ def test_replay_window_remap_and_rate_reach_a_recorder(synthetic_bag, tmp_path):
     bag, _, _, _ = synthetic_bag
     out = tmp_path / 'window'
     recorder = start_recorder(out, tmp_path, topics=['/clock', '/replayed/state=sensor_msgs/msg/JointState'])
-    replay = NodeProcess('skyhook_analysis', 'replay', tmp_path / 'window.replay.log', {
+    replay = NodeProcess('skyhook_recording', 'replay_node', tmp_path / 'window.replay.log', {
         'bag': str(next(bag.glob('*.mcap'))), 'topics': ['/plant/state'], 'remap': ['/plant/state=/replayed/state'],
         'start_offset_s': 0.5, 'stop_offset_s': 1.0, 'rate': 4.0})
     assert replay.wait(60.0) == 0, replay.log_text()
@@ -253,13 +253,14 @@ def test_replay_refuses_a_type_mismatch_and_a_corrupt_bag(synthetic_bag, tmp_pat
     bag, _, _, _ = synthetic_bag
     with TopicProbe({'/typed/elsewhere': Clock}):
         time.sleep(0.5)
-        replay = NodeProcess('skyhook_analysis', 'replay', tmp_path / 'mismatch.log', {
+        replay = NodeProcess('skyhook_recording', 'replay_node', tmp_path / 'mismatch.log', {
             'bag': str(bag), 'topics': ['/plant/state'], 'remap': ['/plant/state=/typed/elsewhere']})
         assert replay.wait(60.0) in (2, 3)   # found at start-up or while waiting for subscribers
         replay.stop()
     assert 'type mismatch on /typed/elsewhere' in replay.log_text()
     (tmp_path / 'junk.mcap').write_bytes(b'\x89MCAP0\r\n' + b'\x07' * 100 + b'\x89MCAP0\r\n')
-    replay = NodeProcess('skyhook_analysis', 'replay', tmp_path / 'junk.log', {'bag': str(tmp_path / 'junk.mcap')})
+    replay = NodeProcess('skyhook_recording', 'replay_node', tmp_path / 'junk.log',
+                         {'bag': str(tmp_path / 'junk.mcap')})
     assert replay.wait(60.0) == 2
     replay.stop()
     assert 'error:' in replay.log_text() and 'junk.mcap' in replay.log_text()

@@ -8,12 +8,12 @@ import re
 
 import numpy as np
 import pytest
+from recording_helpers import start_recorder, tool
 from rosbags.rosbag2 import Reader as RosbagsReader
 
-from skyhook_analysis.bag import BagReader, leading_time_ns
-from skyhook_analysis.node_processes import NodeProcess, NodeProcessError, find_executable, wait_all
-from skyhook_plant.topics import CLOCK, DAMPER_COMMAND, DIAGNOSTICS, PLANT_SIGNALS, PLANT_STATE, ROAD_PROFILE
-from recording_helpers import start_recorder, tool
+from skyhook_bringup.node_processes import NodeProcess, NodeProcessError, find_executable, wait_all
+from skyhook_common.topics import CLOCK, DAMPER_COMMAND, DIAGNOSTICS, PLANT_SIGNALS, PLANT_STATE, ROAD_PROFILE
+from skyhook_recording import BagReader, leading_time_ns
 
 pytestmark = pytest.mark.integration
 
@@ -54,7 +54,7 @@ def run_rig(root, name, plant_params, with_controller=None, replay_params=None, 
             nodes.append(NodeProcess('skyhook_plant', 'road_node', root / f'{name}.road.log',
                                      {**ROAD, 'min_subscribers': 2, 'use_sim_time': True}))
         if replay_params is not None:
-            nodes.append(NodeProcess('skyhook_analysis', 'replay', root / f'{name}.replay.log', replay_params))
+            nodes.append(NodeProcess('skyhook_recording', 'replay_node', root / f'{name}.replay.log', replay_params))
         plant = nodes[1] if with_controller is not None else nodes[0]
         finished = wait_all([plant], timeout_s=90.0)
         codes = [n.stop() for n in nodes]
@@ -123,7 +123,7 @@ def test_replayed_road_drives_a_fresh_plant_to_the_same_states(passive_run):
 
 def test_replay_refuses_a_bag_without_the_topic_and_a_truncated_bag(passive_run, tmp_path):
     _, bag, _, _ = passive_run
-    replay = NodeProcess('skyhook_analysis', 'replay', tmp_path / 'missing.log',
+    replay = NodeProcess('skyhook_recording', 'replay_node', tmp_path / 'missing.log',
                          {'bag': str(bag), 'topics': [DAMPER_COMMAND]})
     assert replay.wait(30.0) == 2
     replay.stop()
@@ -132,11 +132,11 @@ def test_replay_refuses_a_bag_without_the_topic_and_a_truncated_bag(passive_run,
     cut.mkdir()
     data = next(bag.glob('*.mcap')).read_bytes()
     (cut / 'cut_0.mcap').write_bytes(data[: len(data) // 3])
-    replay = NodeProcess('skyhook_analysis', 'replay', tmp_path / 'cut.log', {'bag': str(cut)})
+    replay = NodeProcess('skyhook_recording', 'replay_node', tmp_path / 'cut.log', {'bag': str(cut)})
     assert replay.wait(30.0) == 2
     replay.stop()
-    assert 'truncated' in replay.log_text() and 'rebuild_metadata' in replay.log_text()
-    replay = NodeProcess('skyhook_analysis', 'replay', tmp_path / 'lockstep.log',
+    assert 'truncated' in replay.log_text() and 'bag_rebuild' in replay.log_text()
+    replay = NodeProcess('skyhook_recording', 'replay_node', tmp_path / 'lockstep.log',
                          {'bag': str(bag), 'topics': [ROAD_PROFILE], 'lockstep_topic': CLOCK,
                           'lockstep_reply_topic': DAMPER_COMMAND})
     assert replay.wait(30.0) == 2
@@ -167,7 +167,7 @@ def replay_into_controller(root, name, bag, controller_params):
     except AssertionError:
         controller.stop()
         raise
-    replay = NodeProcess('skyhook_analysis', 'replay', root / f'{name}.replay.log',
+    replay = NodeProcess('skyhook_recording', 'replay_node', root / f'{name}.replay.log',
                          {'bag': str(bag), 'topics': [PLANT_STATE], 'rate': 0.0, 'min_subscribers': 2,
                           'lockstep_topic': PLANT_STATE, 'lockstep_reply_topic': DAMPER_COMMAND})
     try:
@@ -184,7 +184,7 @@ def test_same_controller_on_recorded_states_gives_the_recorded_commands(controll
     new = replay_into_controller(root, 'same', bag, CONTROLLER)
     with BagReader(new) as reader:   # one answer per replayed state
         assert reader.topics[DAMPER_COMMAND].message_count == summary['steps'] + 1
-    done = tool('compare_commands', str(bag), str(new))
+    done = tool('bag_compare', str(bag), str(new))
     assert done.returncode == 0, done.stdout + done.stderr
     assert ' 0 mismatched' in done.stdout
 
@@ -192,7 +192,7 @@ def test_same_controller_on_recorded_states_gives_the_recorded_commands(controll
 def test_changed_tau_is_reported_as_mismatches(controlled_run):
     root, bag, _ = controlled_run
     new = replay_into_controller(root, 'tau', bag, {'tau_s': 0.02})
-    done = tool('compare_commands', str(bag), str(new))
+    done = tool('bag_compare', str(bag), str(new))
     assert done.returncode == 1, done.stdout + done.stderr
     assert 'first mismatch at stamp' in done.stdout
     count = int(re.search(r'(\d+) mismatched', done.stdout).group(1))

@@ -8,14 +8,15 @@ import sys
 import numpy as np
 import pytest
 
-from skyhook_analysis.bag import BagReader
-from skyhook_analysis.discrete_rig import setup_from_parameters
-from skyhook_analysis.launcher import load_parameters
-from skyhook_analysis.node_processes import NodeProcess
-from skyhook_analysis.transmissibility import measure_dwell
-from skyhook_plant import topics
-from skyhook_plant.quarter_car import QuarterCarParams, passive_transmissibility
+from skyhook_analysis.live.transmissibility import measure_dwell
+from skyhook_analysis.numerics.replica import setup_from_parameters
+from skyhook_bringup.node_processes import NodeProcess
+from skyhook_bringup.rig_plan import load_parameters
+from skyhook_common import topics
+from skyhook_common.vehicle import QuarterCarParams
+from skyhook_plant.quarter_car import passive_transmissibility
 from skyhook_plant.road import profile_from_parameters
+from skyhook_recording import BagReader
 
 pytestmark = pytest.mark.integration
 
@@ -24,7 +25,7 @@ E2E_DWELL_S = 12.0   # long enough for each dwell to hold 3 s of whole cycles af
 
 
 def launch(out, *args, timeout_s=300):
-    return subprocess.run([sys.executable, '-m', 'skyhook_analysis.launcher', '--out', str(out), *args],
+    return subprocess.run([sys.executable, '-m', 'skyhook_bringup.launcher', '--out', str(out), *args],
                           capture_output=True, text=True, timeout=timeout_s)
 
 
@@ -108,7 +109,7 @@ def test_the_replayed_bag_gives_the_same_table_as_the_live_run(paper_run, tmp_pa
                      topics.RIG_CONFIGURATION]
     analysis = NodeProcess('skyhook_analysis', 'analysis_node', tmp_path / 'analysis.log',
                            {'report_dir': str(tmp_path), 'use_sim_time': True, 'parameter_timeout_s': 60.0})
-    replay = NodeProcess('skyhook_analysis', 'replay', tmp_path / 'replay.log',
+    replay = NodeProcess('skyhook_recording', 'replay_node', tmp_path / 'replay.log',
                          {'bag': str(out / 'bag'), 'topics': replay_topics, 'rate': 4.0,
                           'wait_for_subscribers_s': 30.0, 'reply_timeout_s': 60.0})
     assert replay.wait(120) == 0, replay.log_text()[-2000:]
@@ -143,15 +144,15 @@ def test_the_rig_runs_on_when_the_recorder_is_killed_and_the_launcher_says_so(tm
     import os
     import signal
     import time
-    launcher = subprocess.Popen([sys.executable, '-m', 'skyhook_analysis.launcher', '--out', str(tmp_path),
+    launcher = subprocess.Popen([sys.executable, '-m', 'skyhook_bringup.launcher', '--out', str(tmp_path),
                                  '--freqs-hz', '2.0', '6.0', '--dwell-s', '6'],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 120
         pid = None
         while pid is None and time.monotonic() < deadline:       # the recorder, once the rig is stepping
-            listed = subprocess.run(['pgrep', '-f', f'skyhook_analysis/recorder --ros-args .*{tmp_path}/params.yaml'], capture_output=True,
-                                    text=True).stdout.split()
+            pattern = f'skyhook_recording/recorder_node --ros-args .*{tmp_path}/params.yaml'
+            listed = subprocess.run(['pgrep', '-f', pattern], capture_output=True, text=True).stdout.split()
             stepping = sum(f.stat().st_size for f in (tmp_path / 'bag').glob('*.mcap')) > 1_000_000
             pid = int(listed[0]) if listed and stepping else None
             time.sleep(0.1)

@@ -4,7 +4,7 @@ package_name = 'skyhook_plant'
 
 setup(
     name=package_name,
-    version='0.1.0',
+    version='0.2.0',
     packages=find_packages(exclude=['test']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
@@ -14,7 +14,7 @@ setup(
     zip_safe=True,
     maintainer='skyhook rig developers',
     maintainer_email='skyhook-rig@example.com',
-    description='Quarter-car plant, road profiles, road node and plant node of the skyhook rig.',
+    description='Quarter-car plant of the skyhook rig: model, road profiles, road node and plant node.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

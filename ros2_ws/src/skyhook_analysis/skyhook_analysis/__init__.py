@@ -1,1 +1,1 @@
-"""Analysis, recording, replay and launch of the skyhook rig."""
+"""Analysis of the skyhook rig: offline numerics, live estimators, reports and the analysis node."""

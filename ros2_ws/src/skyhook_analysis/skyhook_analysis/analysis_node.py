@@ -21,23 +21,45 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from skyhook_plant import topics
-from skyhook_plant.messages import RejectCounter
-from skyhook_plant.node_support import (ERROR, OK, WARN, DiagnosticsPublisher, PeerWatch, declare, declare_dataclass,
-                                        drop_time_source_subscription, flush_publishers, run_node)
-from skyhook_plant.quarter_car import ParameterError, QuarterCarParams, require_non_negative, require_positive
-from skyhook_plant.ros_io import DirectReader, ServiceResponder, decode_joint_state, ignore, rig_qos, topic_wire
-
-from .dde import PRECOMPILE_COMMAND
-from .live_analysis import AnalysisSettings, DelayMeter, DwellResult, LiveAnalyzer
-from .rig_configuration import Predictions, RigConfiguration, configuration_problem, dwell_comparison
-from .rig_report import write_report
+from skyhook_analysis.live.analyzer import AnalysisSettings, DelayMeter, DwellResult, LiveAnalyzer
+from skyhook_analysis.numerics.dde import PRECOMPILE_COMMAND
+from skyhook_analysis.report.rig_configuration import (
+    Predictions,
+    RigConfiguration,
+    configuration_problem,
+    dwell_comparison,
+)
+from skyhook_analysis.report.rig_report import write_report
+from skyhook_common import topics
+from skyhook_common.errors import ParameterError, require_non_negative, require_positive
+from skyhook_common.messages import RejectCounter
+from skyhook_common.node_support import (
+    ERROR,
+    OK,
+    WARN,
+    DiagnosticsPublisher,
+    PeerWatch,
+    declare,
+    declare_dataclass,
+    flush_publishers,
+    run_node,
+)
+from skyhook_common.ros import (
+    DirectReader,
+    ServiceResponder,
+    decode_joint_state,
+    drop_time_source_subscription,
+    ignore,
+    rig_qos,
+    topic_wire,
+)
+from skyhook_common.vehicle import QuarterCarParams
 
 CONFIGURATION_SOURCES = ('auto', 'nodes', 'topic')
 WATCHED_STATUS = ('skyhook_plant: plant', 'skyhook_controller: controller')
@@ -77,7 +99,8 @@ class AnalysisNode(Node):
                          'auto | nodes | topic: where the rig\'s parameters come from (auto: the nodes, '
                          f'else {topics.RIG_CONFIGURATION} from a replayed bag)')
         if self._source not in CONFIGURATION_SOURCES:
-            raise ParameterError('configuration_source', self._source, f'must be one of {", ".join(CONFIGURATION_SOURCES)}')
+            raise ParameterError('configuration_source', self._source,
+                                 f'must be one of {", ".join(CONFIGURATION_SOURCES)}')
         self._parameter_timeout_s = require_positive('parameter_timeout_s', d(
             'parameter_timeout_s', 30.0, 'wait this long (wall) for the nodes\' parameters, s (> 0)'))
         self._report_dir = d('report_dir', '', 'write report.md, CSV and PNG here when the run ends ("" = no report)')
@@ -127,7 +150,7 @@ class AnalysisNode(Node):
         self._delay = DelayMeter()
         self._fetcher = None
         if self._source in ('auto', 'nodes'):
-            from .rig_parameters import ParameterFetcher
+            from skyhook_analysis.rig_parameters import ParameterFetcher
             self._fetcher = ParameterFetcher(self, sorted(set(self._node_names.values())))
         self._started_s = time.monotonic()
         self._road_wait_until = None

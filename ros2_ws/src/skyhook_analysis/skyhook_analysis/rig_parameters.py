@@ -11,12 +11,12 @@ a node started after the analysis and gone again before its services were discov
 
 from __future__ import annotations
 
+from rcl_interfaces.msg import ParameterEvent
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import qos_profile_parameter_events
-from rcl_interfaces.msg import ParameterEvent
 
 
 class _Remote:

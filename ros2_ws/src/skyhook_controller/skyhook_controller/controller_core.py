@@ -12,31 +12,10 @@ Delay models (with the plant's damper_mode):
 
 from __future__ import annotations
 
-from skyhook_plant.quarter_car import ParameterError, QuarterCarParams
-
-from .delay_queue import DelayConfig, DelayQueue, StampOrderError
-from .laws import Law
-
-DELAY_MODELS = {
-    ('relative_velocity', 'force'): 'paper',
-    ('command', 'force'): 'force',
-    ('command', 'semi_active'): 'coefficient',
-}
-
-
-def delay_model_name(delay_applies_to: str, damper_mode: str) -> str:
-    """Name of the delay model a controller/plant combination runs: paper, force or coefficient.
-
-    Raises:
-        ParameterError: a combination that is none of the three (e.g. relative_velocity
-            with a semi_active plant, or a passive plant).
-    """
-    try:
-        return DELAY_MODELS[(delay_applies_to, damper_mode)]
-    except KeyError:
-        allowed = '; '.join(f'{a} + {m} = {n}' for (a, m), n in DELAY_MODELS.items())
-        raise ParameterError('delay_applies_to', f'{delay_applies_to} with damper_mode {damper_mode}',
-                             f'must be one of: {allowed}') from None
+from skyhook_common.errors import ParameterError
+from skyhook_common.vehicle import QuarterCarParams
+from skyhook_controller.delay_queue import DelayConfig, DelayQueue, StampOrderError
+from skyhook_controller.laws import Law
 
 
 class ControllerCore:

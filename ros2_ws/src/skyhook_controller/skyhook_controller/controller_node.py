@@ -24,16 +24,30 @@ from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from skyhook_plant import topics
-from skyhook_plant.messages import RejectCounter, joint_state_problem
-from skyhook_plant.node_support import (OK, WARN, DiagnosticsPublisher, ParameterAnnouncer, PeerWatch, declare,
-                                        declare_vehicle, drop_time_source_subscription, run_node)
-from skyhook_plant.quarter_car import ParameterError, require_non_negative, require_positive
-from skyhook_plant.ros_io import DirectReader, ServiceResponder, ignore, rig_qos, topic_wire
-
-from .controller_core import ControllerCore
-from .delay_queue import DelayConfig, StampOrderError
-from .laws import law_class
+from skyhook_common import topics
+from skyhook_common.errors import ParameterError, require_non_negative, require_positive
+from skyhook_common.messages import RejectCounter, joint_state_problem
+from skyhook_common.node_support import (
+    OK,
+    WARN,
+    DiagnosticsPublisher,
+    ParameterAnnouncer,
+    PeerWatch,
+    declare,
+    declare_vehicle,
+    run_node,
+)
+from skyhook_common.ros import (
+    DirectReader,
+    ServiceResponder,
+    drop_time_source_subscription,
+    ignore,
+    rig_qos,
+    topic_wire,
+)
+from skyhook_controller.controller_core import ControllerCore
+from skyhook_controller.delay_queue import DelayConfig, StampOrderError
+from skyhook_controller.laws import law_class
 
 POLL_S = 0.05  # longest blocking wait, so a stop signal is seen promptly
 AGE_SAMPLE_MASK = 63  # measure the age of every 64th answered state (one /clock take each)

@@ -17,9 +17,9 @@ import random
 from collections import deque
 from dataclasses import dataclass
 
-from skyhook_plant.quarter_car import ParameterError, require_non_negative, require_positive
+from skyhook_common.errors import ParameterError, require_non_negative, require_positive
+from skyhook_common.stamps import NS_PER_S
 
-NS_PER_S = 1_000_000_000
 DELAY_APPLIES_TO = ('relative_velocity', 'command')
 INITIAL_COMMANDS = ('c_min', 'c_max', 'zero')
 
@@ -137,7 +137,7 @@ class DelayQueue:
         self.dropped = 0
 
     @classmethod
-    def from_config(cls, config: DelayConfig) -> 'DelayQueue':
+    def from_config(cls, config: DelayConfig) -> DelayQueue:
         """The queue a DelayConfig describes (jitter and drops included)."""
         jitter = tuple(j * config.period_ns for j in range(config.jitter_periods + 1)) if config.jitter_periods else ()
         return cls(config.effective_tau_ns, jitter, config.drop_probability, config.seed)

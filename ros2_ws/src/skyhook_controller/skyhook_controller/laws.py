@@ -26,7 +26,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from skyhook_plant.quarter_car import ParameterError, QuarterCarParams, require_non_negative
+from skyhook_common.errors import ParameterError, require_non_negative
+from skyhook_common.vehicle import QuarterCarParams
 
 ENTRY_POINT_GROUP = 'skyhook_controller.laws'
 OUTPUTS = ('coefficient', 'force')

@@ -13,10 +13,11 @@ import bisect
 import math
 from dataclasses import dataclass
 
-from .quarter_car import (ParameterError, QuarterCarParams, derived_signals, require_non_negative,
-                          require_positive, rk4_period)
+from skyhook_common.errors import ParameterError, require_non_negative, require_positive
+from skyhook_common.stamps import NS_PER_S
+from skyhook_common.vehicle import QuarterCarParams
+from skyhook_plant.quarter_car import derived_signals, rk4_period
 
-NS_PER_S = 1_000_000_000
 DISCARD_BATCH = 1024  # road samples dropped at once by RoadSampleBuffer.discard_before
 DAMPER_MODES = ('force', 'semi_active', 'passive')
 

@@ -2,7 +2,7 @@
 
 A thin shell around plant_core.PlantCore: it moves road samples into the road buffer,
 publishes the state, waits for (lockstep) or picks up (realtime) the damper command,
-and steps the core. See the README for every parameter and topic.
+and steps the core. docs/nodes/plant_node.md lists every parameter and topic.
 """
 
 from __future__ import annotations
@@ -16,15 +16,25 @@ from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from .messages import RejectCounter
-from .node_support import (ERROR, EXIT_RUNTIME_FAILURE, OK, WARN, DiagnosticsPublisher, ParameterAnnouncer, declare,
-                           declare_vehicle, flush_publishers, run_node)
-from .plant_core import PlantConfig, PlantCore, RoadSampleBuffer
-from .quarter_car import ParameterError, require_non_negative, require_positive
-from .ros_io import DirectReader, ServiceResponder, decode_joint_state, ignore, rig_qos, topic_wire
-from .timing import LatenessHistogram
-from .topics import CLOCK, DAMPER_COMMAND, PLANT_SIGNALS, PLANT_STATE, ROAD_PROFILE
-from .wire import ClockWire
+from skyhook_common.errors import ParameterError, require_non_negative, require_positive
+from skyhook_common.messages import RejectCounter
+from skyhook_common.node_support import (
+    ERROR,
+    EXIT_RUNTIME_FAILURE,
+    OK,
+    WARN,
+    DiagnosticsPublisher,
+    ParameterAnnouncer,
+    declare,
+    declare_vehicle,
+    flush_publishers,
+    run_node,
+)
+from skyhook_common.ros import DirectReader, ServiceResponder, decode_joint_state, ignore, rig_qos, topic_wire
+from skyhook_common.topics import CLOCK, DAMPER_COMMAND, PLANT_SIGNALS, PLANT_STATE, ROAD_PROFILE
+from skyhook_common.wire import ClockWire
+from skyhook_plant.plant_core import PlantConfig, PlantCore, RoadSampleBuffer
+from skyhook_plant.timing import LatenessHistogram
 
 MODES = ('lockstep', 'realtime')
 ON_COMMAND_TIMEOUT = ('fallback', 'stop')

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .quarter_car import ParameterError, require_non_negative, require_positive
+from skyhook_common.errors import ParameterError, require_non_negative, require_positive
 
 TWO_PI = 2.0 * math.pi
 

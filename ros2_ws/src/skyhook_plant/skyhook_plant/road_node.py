@@ -16,14 +16,29 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from .node_support import (EXIT_RUNTIME_FAILURE, OK, DiagnosticsPublisher, PeerWatch, declare, declare_dataclass,
-                           drop_time_source_subscription, flush_publishers, run_node)
-from .quarter_car import ParameterError, require_non_negative, require_positive
-from .road import PROFILE_KINDS, make_profile
-from .ros_io import DirectReader, ServiceResponder, ignore, rig_qos, stamp_to_ns, topic_wire
-from .topics import CLOCK, ROAD_PROFILE
+from skyhook_common.errors import ParameterError, require_non_negative, require_positive
+from skyhook_common.node_support import (
+    EXIT_RUNTIME_FAILURE,
+    OK,
+    DiagnosticsPublisher,
+    PeerWatch,
+    declare,
+    declare_dataclass,
+    flush_publishers,
+    run_node,
+)
+from skyhook_common.ros import (
+    DirectReader,
+    ServiceResponder,
+    drop_time_source_subscription,
+    ignore,
+    rig_qos,
+    topic_wire,
+)
+from skyhook_common.stamps import NS_PER_S, stamp_to_ns
+from skyhook_common.topics import CLOCK, ROAD_PROFILE
+from skyhook_plant.road import PROFILE_KINDS, make_profile
 
-NS_PER_S = 1_000_000_000
 CHUNK = 1000  # samples computed per numpy call
 CLOCK_POLL_S = 0.002  # wall time between looks at /clock: far inside the preview window at any rig speed
 

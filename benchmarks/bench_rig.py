@@ -1,0 +1,219 @@
+#!/usr/bin/env python3
+"""Benchmark of the full rig against the closed loop alone (lockstep steps/s).
+
+In one run, on a private ROS domain, interleaved --repeats times (medians reported,
+because other load on the machine changes between runs):
+  1. the closed loop: road, plant (lockstep, 2 RK4 sub-steps, /clock and /plant/signals
+     every step) and controller (on-off skyhook, tau = 0.01 s, the paper's delay model);
+  2. the full rig: the same plus the recorder (every rig topic into a bag) and the
+     analysis node (dwell detection, averaging predictions, ride metrics; no report).
+Both run the same stepped-sine road; the plant's run summary gives its steps/s. Prints
+both rates, their ratio (target: the full rig keeps >= 80 % of the loop's rate; as the
+ratio of the medians and as the median of each interleaved pair's ratio, which cancels
+the slow drifts of a shared machine) and what the recorder and the analysis counted.
+
+    source scripts/env.sh && python benchmarks/bench_rig.py [--steps 20000] [--repeats 3] [--split] [--udp] [--cpu]
+
+--split adds, in each round, the loop with the recorder alone and with the analysis alone;
+--udp the full rig with the recorder and the analysis on UDPv4 (the launcher's
+--observer-transport udp); --cpu samples every node's threads and prints, per variant, the
+CPU time each process spends per step (its Python thread, Fast DDS's receive and event
+threads) over the middle of the run. Each run line gives the hypervisor's steal time
+during the run: on a shared VM, rounds with a high steal share are not comparable.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_loop import machine, use_private_domain  # noqa: E402
+from thread_cpu import ThreadCpuSampler, machine_cpu_ticks, steal_share  # noqa: E402
+
+FREQS_HZ = [1.3, 5.0, 11.0]
+
+
+OBSERVERS = ('recorder', 'analysis')
+
+
+CPU_WINDOW = (0.4, 0.9)   # the part of the plant's life whose CPU use --cpu reports (after start-up)
+
+
+def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'default',
+            sampler: ThreadCpuSampler | None = None) -> dict:
+    """Run the loop with the given observers for `steps` steps; the plant's summary plus counts.
+
+    With a sampler, every node process is watched and the result has 'cpu_us_per_step':
+    {process: {thread class: CPU us per step}} over CPU_WINDOW of the plant's life.
+    """
+    ticks_before = machine_cpu_ticks()
+    from skyhook_bringup.node_processes import NodeProcess, wait_all
+    from skyhook_bringup.rig_plan import OBSERVER_TRANSPORT_ENV
+
+    env = OBSERVER_TRANSPORT_ENV[observer_transport]
+    observer_env = {**os.environ, **env} if env else None
+
+    summary = logs / 'plant_summary.json'
+    duration_s = steps / 1000.0
+    readers = 1 + len(observers)     # of /plant/state and /road/profile: the controller or plant, observers
+    # The launcher's start order: observers and controller; once the recorder's subscription
+    # has matched the controller's writer (its ready file), road and plant.
+    recorder = analysis = None
+    procs = []
+    if 'recorder' in observers:
+        ready = logs / 'recorder.ready'
+        recorder = NodeProcess('skyhook_recording', 'recorder_node', logs / 'recorder.log',
+                               {'output': str(logs / 'bag'), 'use_sim_time': True, 'ready_file': str(ready),
+                                'ready_topics': ['/damper/command']}, env=observer_env)
+        procs.append(recorder)
+    if 'analysis' in observers:
+        analysis = NodeProcess('skyhook_analysis', 'analysis_node', logs / 'analysis.log',
+                               {'use_sim_time': True, 'report_dir': ''}, env=observer_env)
+        procs.append(analysis)
+    procs.append(NodeProcess('skyhook_controller', 'controller_node', logs / 'controller.log',
+                             {'law': 'skyhook_on_off', 'tau_s': 0.01, 'delay_applies_to': 'relative_velocity',
+                              'use_sim_time': True, 'min_command_subscribers': readers}))
+    if recorder is not None:
+        deadline = time.monotonic() + 60.0
+        while not ready.exists():
+            if time.monotonic() > deadline or recorder.returncode is not None:
+                for proc in procs:
+                    proc.stop()
+                raise RuntimeError('recorder did not get ready:\n' + recorder.log_text()[-2000:])
+            time.sleep(0.05)
+    procs += [
+        NodeProcess('skyhook_plant', 'road_node', logs / 'road.log',
+                    {'profile': 'stepped_sine', 'stepped_sine.freqs_hz': FREQS_HZ,
+                     'stepped_sine.dwell_s': [duration_s / len(FREQS_HZ)], 'min_subscribers': readers}),
+        NodeProcess('skyhook_plant', 'plant_node', logs / 'plant.log',
+                    {'duration_s': duration_s, 'damper_mode': 'force', 'summary_file': str(summary),
+                     'min_state_subscribers': readers, 'min_signals_subscribers': len(observers),
+                     'min_clock_subscribers': 1 + ('recorder' in observers)}),
+    ]
+    plant = procs[-1]
+    for proc in procs if sampler is not None else ():
+        sampler.watch(proc.executable, proc.process.pid)
+    try:
+        if not wait_all([plant], timeout_s=60.0 + steps / 100.0):
+            raise RuntimeError('rig did not finish:\n' + plant.log_text()[-2000:])
+        if analysis is not None:
+            analysis.wait(60.0)        # the analysis finishes by itself once the plant has gone
+    finally:
+        codes = [p.stop() for p in reversed(procs)][::-1]
+    if codes[-1] != 0 or not summary.exists():
+        raise RuntimeError(f'plant exited with {codes[-1]}:\n' + plant.log_text()[-2000:])
+    result = json.loads(summary.read_text())
+    result['steal'] = steal_share(ticks_before, machine_cpu_ticks())
+    if sampler is not None:
+        result['cpu_us_per_step'] = _cpu_per_step(sampler, result['steps_per_s'])
+    if recorder is not None:
+        closed = [line for line in recorder.log_text().splitlines() if 'closed:' in line]
+        result['recorder'] = _per_step_counts(closed[-1]) if closed else 'no close line'
+    if analysis is not None:
+        done = [line for line in analysis.log_text().splitlines() if 'analysis done' in line]
+        result['analysis'] = done[-1].split('analysis done', 1)[1].strip() if done else 'no done line'
+    return result
+
+
+def _cpu_per_step(sampler: ThreadCpuSampler, steps_per_s: float) -> dict[str, dict[str, float]]:
+    """{process: {thread class: CPU us per step}} over CPU_WINDOW of the plant's life."""
+    first, last = sampler.alive_span('plant_node')
+    start, end = (first + share * (last - first) for share in CPU_WINDOW)
+    seconds, usage = sampler.window(start, end)
+    steps = steps_per_s * seconds
+    return {process: {kind: cpu_s / steps * 1e6 for kind, cpu_s in kinds.items()}
+            for process, kinds in usage.items()}
+
+
+def print_cpu_table(name: str, runs: list[dict]) -> None:
+    """Median CPU us per step of each process and thread class over `runs` of one variant."""
+    kinds = ('main', 'DDS receive', 'DDS events', 'other')
+    processes = sorted({p for run in runs for p in run})
+    print(f'CPU per step, {name} (median of {len(runs)}; us):')
+    print(f'  {"process":16s} {"all":>6s} ' + ' '.join(f'{k:>11s}' for k in kinds))
+    total = 0.0
+    for process in processes:
+        values = {k: statistics.median(run.get(process, {}).get(k, 0.0) for run in runs) for k in kinds}
+        whole = statistics.median(sum(run.get(process, {}).values()) for run in runs)
+        total += whole
+        print(f'  {process:16s} {whole:6.0f} ' + ' '.join(f'{values[k]:11.0f}' for k in kinds))
+    print(f'  {"all processes":16s} {total:6.0f}')
+
+
+PER_STEP_TOPICS = ('/clock', '/plant/state', '/plant/signals', '/road/profile', '/damper/command')
+
+
+def _per_step_counts(closed_line: str) -> str:
+    """'/clock 20001, ...; 0 lost' of the per-step topics, from the recorder's closing log line."""
+    counts = dict(re.findall(r'(/[\w/]+) (\d+)', closed_line))
+    lost = re.search(r'; (\d+) lost', closed_line)
+    return (', '.join(f'{t} {counts.get(t, 0)}' for t in PER_STEP_TOPICS)
+            + f'; {lost.group(1) if lost else "?"} lost')
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--steps', type=int, default=20000, help='lockstep steps per run (default 20000)')
+    parser.add_argument('--repeats', type=int, default=3, help='interleaved loop/full-rig runs (default 3)')
+    parser.add_argument('--split', action='store_true',
+                        help='also run the loop with the recorder alone and with the analysis alone')
+    parser.add_argument('--udp', action='store_true',
+                        help='also run the full rig with the observers on UDP (--observer-transport udp)')
+    parser.add_argument('--cpu', action='store_true',
+                        help='print the CPU time per step of each node process and thread class')
+    args = parser.parse_args()
+    _domain_lock = use_private_domain()  # noqa: F841 - held while the benchmark runs
+    print(f'machine: {machine()}; load average before: {os.getloadavg()[0]:.2f}')
+    variants = {'closed loop': ((), 'default'), 'full rig': (OBSERVERS, 'default')}
+    if args.split:
+        variants = {'closed loop': ((), 'default'), '+ recorder': (('recorder',), 'default'),
+                    '+ analysis': (('analysis',), 'default'), 'full rig': (OBSERVERS, 'default')}
+    if args.udp:
+        variants['full rig, observers on UDP'] = (OBSERVERS, 'udp')
+    rates = {name: [] for name in variants}
+    cpu = {name: [] for name in variants}
+    for repeat in range(args.repeats):      # interleaved: the machine's load changes between runs
+        notes = ''
+        steals = []
+        for name, (observers, transport) in variants.items():
+            with tempfile.TemporaryDirectory(prefix='skyhook-bench-') as logs:
+                if args.cpu:
+                    with ThreadCpuSampler() as sampler:
+                        result = run_rig(args.steps, Path(logs), observers, transport, sampler)
+                    cpu[name].append(result['cpu_us_per_step'])
+                else:
+                    result = run_rig(args.steps, Path(logs), observers, transport)
+            rates[name].append(result['steps_per_s'])
+            steals.append(f'{result["steal"]:.0%}')
+            if name == 'full rig':
+                notes = f'; recorder: {result["recorder"]}; analysis: {result["analysis"]}'
+        loop = rates['closed loop'][-1]
+        print(f'run {repeat + 1}: ' + ', '.join(f'{name} {r[-1]:6.0f} steps/s ({r[-1] / loop:.0%})'
+                                                for name, r in rates.items())
+              + f'; steal {" / ".join(steals)}' + notes)
+    loops = rates['closed loop']
+    loop = statistics.median(loops)
+    for name, values in rates.items():
+        if name == 'closed loop':
+            continue
+        paired = statistics.median(v / ref for v, ref in zip(values, loops))
+        print(f'median of {args.repeats}: {name} {statistics.median(values):.0f} steps/s against the closed loop\'s '
+              f'{loop:.0f}: {statistics.median(values) / loop:.0%}; median of the runs\' ratios {paired:.0%}'
+              + (' (target >= 80 %)' if name.startswith('full rig') else ''))
+    for name, runs in cpu.items():
+        if runs:
+            print_cpu_table(name, runs)
+    print(f'load average after: {os.getloadavg()[0]:.2f}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

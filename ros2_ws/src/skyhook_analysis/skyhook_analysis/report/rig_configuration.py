@@ -1,0 +1,223 @@
+"""What the running rig is, from its nodes' parameter values, and what it predicts (no rclpy).
+
+The live analysis node reads the plant's and the controller's ROS parameters (and the
+road's, when there is a road node) and builds a `RigConfiguration`: the vehicle, the delay
+model the plant/controller combination runs, the effective (rounded) delay, the law.
+`Predictions` gives, at any frequency, the first-order averaging prediction for that
+model with its stability, and the exact passive reference.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from skyhook_analysis.numerics.averaging import predict_transmissibility
+from skyhook_common.errors import ParameterError
+from skyhook_common.vehicle import QuarterCarParams
+from skyhook_plant.quarter_car import passive_transmissibility
+
+#: Laws the averaging method models (the delayed on-off skyhook); others get no prediction.
+AVERAGED_LAWS = ('skyhook_on_off',)
+
+
+@dataclass(frozen=True)
+class RigConfiguration:
+    """The rig as it runs.
+
+    Attributes:
+        parameters: {'plant': {...}, 'controller': {...} or absent, 'road': {...} or absent},
+            parameter name -> value as the nodes report them.
+        source: where they came from ('nodes', 'topic', 'none').
+    """
+
+    parameters: dict
+    source: str = 'nodes'
+
+    @property
+    def plant(self) -> dict:
+        return self.parameters.get('plant', {})
+
+    @property
+    def controller(self) -> dict | None:
+        return self.parameters.get('controller')
+
+    @property
+    def known(self) -> bool:
+        return bool(self.plant)
+
+    @property
+    def vehicle(self) -> QuarterCarParams:
+        plant = self.plant
+        return QuarterCarParams(**{k: plant[k] for k in QuarterCarParams.field_names() if k in plant})
+
+    @property
+    def damper_mode(self) -> str:
+        return self.plant.get('damper_mode', 'force')
+
+    @property
+    def passive(self) -> bool:
+        return self.damper_mode == 'passive' or self.controller is None
+
+    @property
+    def law(self) -> str:
+        return 'passive' if self.passive else str(self.controller.get('law', 'skyhook_on_off'))
+
+    @property
+    def delay_model(self) -> str:
+        """'paper', 'force', 'coefficient' or 'passive'.
+
+        Raises:
+            ParameterError: the plant/controller combination is none of the three models.
+        """
+        if self.passive:
+            return 'passive'
+        from skyhook_common.delay_models import delay_model_name
+        return delay_model_name(self.controller.get('delay_applies_to', 'relative_velocity'), self.damper_mode)
+
+    @property
+    def tau_s(self) -> float:
+        """The configured delay, s (0 for a passive damper)."""
+        return 0.0 if self.passive else float(self.controller.get('tau_s', 0.01))
+
+    @property
+    def effective_tau_s(self) -> float:
+        """The delay the controller's queue realizes: tau rounded to whole control periods, s."""
+        if self.passive:
+            return 0.0
+        from skyhook_controller.delay_queue import DelayConfig
+        return DelayConfig(tau_s=self.tau_s, period_s=float(self.controller.get('period_s', 0.001))).effective_tau_s
+
+    @property
+    def passive_zeta(self) -> float:
+        return float(self.plant.get('passive_zeta', 0.15))
+
+    @property
+    def period_s(self) -> float:
+        return float(self.plant.get('period_s', 0.001))
+
+    def label(self) -> str:
+        """Which model ran, for every plot and table."""
+        if not self.known:
+            return 'rig configuration unknown (no parameters from the nodes or the bag)'
+        if self.passive:
+            return f'passive damper, zeta = {self.passive_zeta:g}'
+        return (f'{self.delay_model} delay model, tau = {self.effective_tau_s:g} s (configured {self.tau_s:g} s), '
+                f'law {self.law}')
+
+    def to_json(self) -> str:
+        return json.dumps({'source': self.source, 'parameters': self.parameters}, sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str, source: str = 'topic') -> RigConfiguration:
+        """Parse what `to_json` wrote.
+
+        Raises:
+            ValueError: not a rig configuration document.
+        """
+        document = json.loads(text)
+        if not isinstance(document, dict) or not isinstance(document.get('parameters'), dict):
+            raise ValueError('not a rig configuration (expected {"parameters": {...}})')
+        return cls(document['parameters'], source)
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """References at one frequency.
+
+    Attributes:
+        averaging_ratio: averaging-method transmissibility (NaN when the law is not averaged).
+        averaging_stable: all slow-flow eigenvalues in the left half plane.
+        averaging_max_real_per_s: largest real part of those eigenvalues, 1/s.
+        passive_exact_ratio: exact transmissibility of the passive car at the plant's passive_zeta.
+    """
+
+    averaging_ratio: float
+    averaging_stable: bool
+    averaging_max_real_per_s: float
+    passive_exact_ratio: float
+
+
+class Predictions:
+    """Averaging and passive references for one RigConfiguration, frequency by frequency.
+
+    Each frequency's averaging solve is continued from the previous one asked for, so a
+    sweep in order costs one root finding per frequency.
+    """
+
+    def __init__(self, config: RigConfiguration, road_amplitude_m: float = 0.01):
+        self.config = config
+        self.vehicle = config.vehicle
+        self.road_amplitude_m = road_amplitude_m
+        self.reference_c = self.vehicle.damping_from_ratio(config.passive_zeta)
+        self.averaged = config.passive or config.law in AVERAGED_LAWS
+        self.note = '' if self.averaged else f'no averaging prediction for law {config.law}'
+        self.model = config.delay_model
+        self._previous: list[float] = []
+
+    def at(self, freq_hz: float) -> Prediction:
+        passive = float(passive_transmissibility(self.vehicle, freq_hz, self.reference_c))
+        if not self.averaged:
+            return Prediction(math.nan, False, math.nan, passive)
+        freqs = self._previous[-2:] + [freq_hz]
+        result = predict_transmissibility(self.vehicle, self.model, self.config.effective_tau_s, freqs,
+                                          self.road_amplitude_m,
+                                          passive_zeta=self.config.passive_zeta if self.model == 'passive' else None)
+        self._previous.append(freq_hz)
+        return Prediction(float(result.transmissibility[-1]), bool(result.stable[-1]),
+                          float(result.max_real_eigenvalue[-1]), passive)
+
+    def curve(self, freqs_hz) -> np.ndarray:
+        """Averaging transmissibility along freqs_hz (NaN when the law is not averaged)."""
+        if not self.averaged:
+            return np.full(len(freqs_hz), math.nan)
+        result = predict_transmissibility(self.vehicle, self.model, self.config.effective_tau_s, freqs_hz,
+                                          self.road_amplitude_m,
+                                          passive_zeta=self.config.passive_zeta if self.model == 'passive' else None)
+        return result.transmissibility
+
+
+def relative_difference(value: float, reference: float) -> float:
+    """value / reference - 1 (NaN when the reference is 0 or not finite)."""
+    if not math.isfinite(reference) or reference == 0.0:
+        return math.nan
+    return value / reference - 1.0
+
+
+def dwell_comparison(dwell, prediction: Prediction | None) -> dict:
+    """One dwell against its references: topics.TRANSMISSIBILITY_FIELDS, in that order.
+
+    What the analysis node publishes and the report's table starts from. Yes/no stay
+    bool (averaging_stable None without a prediction), counts int.
+    """
+    m = dwell.measurement
+    avg = prediction.averaging_ratio if prediction else math.nan
+    passive = prediction.passive_exact_ratio if prediction else math.nan
+    return {
+        'freq_hz': m.freq_hz, 'road_amplitude_m': dwell.road_amplitude_m, 'peak_ratio': m.peak_ratio,
+        'harmonic_ratio': m.harmonic_ratio, 'harmonic_phase_rad': m.harmonic_phase_rad,
+        'steady': dwell.steady, 'steady_after_s': dwell.steady_after_s, 'cycle_variation': dwell.cycle_variation,
+        'window_s': m.window_end_s - m.window_start_s, 'cycles': dwell.cycles,
+        'averaging_ratio': avg, 'averaging_stable': bool(prediction.averaging_stable) if prediction else None,
+        'averaging_max_real_per_s': prediction.averaging_max_real_per_s if prediction else math.nan,
+        'peak_vs_averaging': relative_difference(m.peak_ratio, avg),
+        'harmonic_vs_averaging': relative_difference(m.harmonic_ratio, avg),
+        'passive_exact_ratio': passive, 'harmonic_vs_passive': relative_difference(m.harmonic_ratio, passive),
+        'weighted_body_accel_rms_mps2': dwell.ride.weighted_body_accel_rms_mps2,
+        'stroke_rms_m': dwell.ride.stroke_rms_m,
+        'dynamic_tyre_load_rms_ratio': dwell.ride.dynamic_tyre_load_rms_ratio,
+    }
+
+
+def configuration_problem(config: RigConfiguration) -> str | None:
+    """Why predictions cannot be made for `config`, or None."""
+    if not config.known:
+        return config.label()
+    try:
+        _ = config.vehicle, config.delay_model    # properties that validate
+    except ParameterError as err:
+        return str(err)
+    return None

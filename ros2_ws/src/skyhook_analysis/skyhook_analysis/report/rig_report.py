@@ -1,0 +1,298 @@
+"""The analysis node's report: per-dwell table, plots, ride metrics and the run's configuration.
+
+Every measured dwell is set against four references: the offline replica of the same
+discretized loop (discrete_rig on the road node's profile, measured over the same
+window: a lockstep run must match it exactly), the first-order averaging prediction for
+the delay model that ran (with its stability), the offline numerics of the
+continuous-time delayed system (dde.simulate_dde_batch, the role dde23 plays in the
+paper) at the same frequencies, and the exact response of the passive car with the
+plant's passive_zeta. Written as report.md with transmissibility.png, transmissibility.csv
+and analysis.json.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from skyhook_analysis.report.rig_configuration import (
+    Predictions,
+    RigConfiguration,
+    configuration_problem,
+    dwell_comparison,
+    relative_difference,
+)
+from skyhook_common.errors import ParameterError
+from skyhook_plant.quarter_car import passive_transmissibility
+
+
+def offline_numerics(config: RigConfiguration, freqs_hz, road_amplitude_m: float):
+    """DDE transmissibilities (max measure, first harmonic) at freqs_hz, or None if not applicable."""
+    if not freqs_hz or configuration_problem(config) or config.law not in ('skyhook_on_off', 'passive'):
+        return None
+    from skyhook_analysis.numerics.dde import DdeOptions, simulate_dde_batch
+    from skyhook_analysis.numerics.models import DamperLaw
+    law = DamperLaw(model=config.delay_model, tau_s=config.effective_tau_s,
+                    passive_zeta=config.passive_zeta if config.passive else None)
+    result = simulate_dde_batch(config.vehicle, law, list(freqs_hz), road_amplitude_m,
+                                DdeOptions(protocol='steady', initial='passive'))
+    return result
+
+
+def offline_replica(config: RigConfiguration, results):
+    """Replica measurements [(peak, first harmonic)] of each dwell, or None without the road's parameters.
+
+    Runs discrete_rig with the plant's and controller's parameters on the road node's
+    profile up to the last measured window and measures each dwell's window there.
+    """
+    road = config.parameters.get('road')
+    if not results or not road or configuration_problem(config):
+        return None
+    from skyhook_analysis.live.transmissibility import measure_dwell
+    from skyhook_analysis.numerics.replica import setup_from_parameters
+    from skyhook_plant.road import profile_from_parameters
+    setup = setup_from_parameters({**config.plant, **(config.controller or {})})
+    profile = profile_from_parameters(road)
+    end_s = min(max(d.measurement.window_end_s for d, _ in results) + setup.plant.period_s, profile.duration_s)
+    sim = setup.simulate(profile, end_s, initial_state=tuple(config.plant.get('initial_state', (0.0,) * 4)),
+                         road_sample_period_s=float(road.get('sample_period_s', setup.plant.period_s)))
+    road_x, _ = profile.sample(sim.t_s)
+    out = []
+    for dwell, _ in results:
+        m = dwell.measurement
+        r = measure_dwell(sim.t_s, road_x, sim.states[:, 2], m.freq_hz, m.window_start_s, m.window_end_s,
+                          m.window_end_s - m.window_start_s)
+        out.append((r.peak_ratio, r.harmonic_ratio))
+    return out
+
+
+def _reference(what: str, compute, notes: list, *args):
+    """compute(*args), or None with a note: a reference that cannot be run must not cost the report."""
+    try:
+        return compute(*args)
+    except (ParameterError, ValueError) as err:
+        notes.append(f'{what} not run: {err}')
+        return None
+
+
+def run_warnings(node_status: dict) -> list[str]:
+    """What made the run differ from the configured loop, from the nodes' last diagnostics."""
+    plant = node_status.get('skyhook_plant: plant', {})
+    warnings = []
+    fallback = int(plant.get('fallback_steps', 0) or 0)
+    if fallback:
+        warnings.append(f'the plant ran {fallback} steps on its fail-safe damper ({plant.get("command_timeouts", "?")} '
+                        'command timeouts): there the run is not the configured loop, and differs from the replica')
+    for key in ('stale_commands', 'late_commands', 'missing_commands'):
+        if int(plant.get(key, 0) or 0):
+            warnings.append(f'plant {key.replace("_", " ")}: {plant[key]}')
+    rejected = sum(int(v) for k, v in plant.items() if k.startswith('rejected '))
+    if rejected:
+        warnings.append(f'the plant rejected {rejected} input messages')
+    return warnings
+
+
+def write_report(out: Path, config: RigConfiguration, results, ride, delay, settings, offline_reference=True,
+                 received=None, rejected: int = 0, node_status: dict | None = None, repeated=None) -> Path:
+    """Write report.md, transmissibility.csv, transmissibility.png and analysis.json into `out`.
+
+    Args:
+        out: output folder (created).
+        config: the rig's configuration as the analysis read it.
+        results: [(DwellResult, Prediction or None)] in the order measured.
+        ride: RideSummary over the whole run.
+        delay: DelayMeter (realized delay).
+        settings: the AnalysisSettings used.
+        offline_reference: also run the offline numerics at the measured frequencies.
+        received, rejected: message counts per topic, rejected messages.
+        repeated: messages per topic that came again unchanged (same stamp and values) and were skipped.
+        node_status: the plant's and controller's last diagnostics {status name: {key: value}}.
+    Returns:
+        The report's path.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    label = config.label()
+    freqs = [d.freq_hz for d, _ in results]
+    b = float(np.median([d.road_amplitude_m for d, _ in results])) if results else 0.01
+    notes = []
+    dde = _reference('offline numerics (DDE)', offline_numerics, notes, config, freqs, b) if offline_reference else None
+    replica = _reference('offline replica', offline_replica, notes, config, results) if offline_reference else None
+    rows = []
+    for i, (dwell, prediction) in enumerate(results):
+        m = dwell.measurement
+        dde_max = float(dde.transmissibility_max[i]) if dde is not None else math.nan
+        dde_h1 = float(dde.transmissibility_h1[i]) if dde is not None else math.nan
+        replica_peak, replica_h1 = replica[i] if replica is not None else (math.nan, math.nan)
+        rows.append(dwell_comparison(dwell, prediction) | {
+            'replica_peak_ratio': replica_peak, 'replica_harmonic_ratio': replica_h1,
+            'peak_vs_replica': relative_difference(m.peak_ratio, replica_peak),
+            'harmonic_vs_replica': relative_difference(m.harmonic_ratio, replica_h1),
+            'offline_max_ratio': dde_max, 'offline_harmonic_ratio': dde_h1,
+            'peak_vs_offline': relative_difference(m.peak_ratio, dde_max),
+            'harmonic_vs_offline': relative_difference(m.harmonic_ratio, dde_h1),
+        })
+    if rows:
+        with open(out / 'transmissibility.csv', 'w', newline='', encoding='utf-8') as handle:
+            writer = csv.DictWriter(handle, fieldnames=list(rows[0]) + ['delay_model'])
+            writer.writeheader()
+            for row in rows:
+                writer.writerow({k: (f'{v:.12g}' if isinstance(v, float) else v) for k, v in row.items()}
+                                | {'delay_model': label})
+    _plot(out / 'transmissibility.png', config, rows, label)
+    (out / 'analysis.json').write_text(json.dumps({
+        'configuration': json.loads(config.to_json()), 'label': label, 'dwells': rows,
+        'ride': dict(zip(ride.FIELDS, ride.as_tuple())),
+        'delay': {'configured_s': config.tau_s, 'effective_s': config.effective_tau_s,
+                  'realized_s': delay.realized_delay_s, 'spread_s': delay.spread_s,
+                  'matched_commands': len(delay.lags_ns)},
+        'received': received or {}, 'repeated': repeated or {}, 'rejected': rejected, 'node_status': node_status or {},
+        'warnings': run_warnings(node_status or {})}, indent=1, default=_json_value), encoding='utf-8')
+
+    lines = ['# skyhook rig: live analysis', '', f'**{label}**', '']
+    lines += [f'**Warning:** {w}.' for w in run_warnings(node_status or {})] + ([''] if node_status else [])
+    lines += _configuration_lines(config, delay)
+    lines += ['', '![transmissibility](transmissibility.png)', '',
+              f'Transmissibility |x2| / b of each dwell the analysis found in the road signal, measured over its '
+              f'last {settings.window_s:g} s of whole cycles once steady (body amplitude changing by less than '
+              f'{settings.settle_tolerance:g} from cycle to cycle, {settings.settle_cycles} cycles in a row): '
+              'the paper\'s peak measure ((max - min) / 2 of x2 over that of the road) and the first harmonic. '
+              'Replica: the same discretized loop simulated offline (discrete_rig), measured over the same window; '
+              'DDE: the continuous-time delayed system integrated offline to its periodic steady state at the same '
+              'frequency (its max measure); averaging: the first-order averaging prediction for the model that ran, '
+              'with the stability of its slow flow.', '',
+              '| f (Hz) | peak | first harmonic | steady (cycle-to-cycle) | replica peak | vs replica | DDE max '
+              '| peak vs DDE | averaging | h1 vs averaging | averaging stability (max Re, 1/s) | passive exact '
+              '| h1 vs passive | Wk rms (m/s2) |',
+              '|---:|---:|---:|:---:|---:|---:|---:|---:|---:|---:|:---|---:|---:|---:|']
+    for r in rows:
+        stability = ('n/a' if r['averaging_stable'] is None else
+                     f'{"stable" if r["averaging_stable"] else "UNSTABLE"} ({r["averaging_max_real_per_s"]:.3g})')
+        lines.append(
+            f'| {r["freq_hz"]:.4f} | {r["peak_ratio"]:.5f} | {r["harmonic_ratio"]:.5f} | '
+            f'{"yes" if r["steady"] else "no"} ({_pct(r["cycle_variation"], 2)}) | {r["replica_peak_ratio"]:.5f} | '
+            f'{_diff(r["peak_vs_replica"])} | {r["offline_max_ratio"]:.5f} | {_pct(r["peak_vs_offline"])} | '
+            f'{r["averaging_ratio"]:.5f} | {_pct(r["harmonic_vs_averaging"])} | {stability} | '
+            f'{r["passive_exact_ratio"]:.5f} | {_pct(r["harmonic_vs_passive"], 1)} | '
+            f'{r["weighted_body_accel_rms_mps2"]:.4g} |')
+    if not rows:
+        lines.append('\nNo stationary harmonic dwell was found in the road signal.')
+    lines += [''] + notes if notes else []
+    if any(not r['steady'] for r in rows):
+        lines += ['', 'Not steady: the body\'s first-harmonic amplitude still changed by more than '
+                      f'{settings.settle_tolerance:g} from one cycle to the next (largest change in the window in '
+                      'brackets); the dwell was measured over its last cycles anyway. Either a longer dwell is '
+                      'needed, or the response is not periodic at the excitation period: the sampled on-off law '
+                      'can sustain a slow oscillation near the body mode.']
+    lines += ['', '## Ride metrics over the whole run', '',
+              '| duration (s) | Wk-weighted rms body acceleration (m/s2) | rms body acceleration (m/s2) '
+              '| rms suspension stroke (m) | rms dynamic tyre load / static load |',
+              '|---:|---:|---:|---:|---:|',
+              f'| {ride.duration_s:.3f} | {ride.weighted_body_accel_rms_mps2:.5g} | {ride.body_accel_rms_mps2:.5g} | '
+              f'{ride.stroke_rms_m:.5g} | {ride.dynamic_tyre_load_rms_ratio:.5g} |', '',
+              'Wk: ISO 2631-1 vertical weighting; stroke from the static equilibrium; static load (m1 + m2) g.', '',
+              '## Messages', '', '| topic | received |', '|---|---:|']
+    lines += [f'| `{topic}` | {count} |' for topic, count in (received or {}).items()]
+    lines += ['', f'Rejected input messages: {rejected}.']
+    if repeated:
+        lines += ['', 'Repeated unchanged and skipped (a re-sent first state and its second answer): '
+                  + ', '.join(f'`{topic}` {count}' for topic, count in repeated.items()) + '.']
+    report = out / 'report.md'
+    report.write_text('\n'.join(lines) + '\n', encoding='utf-8')
+    return report
+
+
+def _json_value(value):
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    return str(value)
+
+
+def _diff(value: float) -> str:
+    """A relative difference that is expected to be 0 (replica): exact zero shown as 0."""
+    return 'n/a' if not math.isfinite(value) else ('0' if value == 0.0 else f'{value:+.1e}')
+
+
+def _pct(value: float, digits: int = 2) -> str:
+    return 'n/a' if not math.isfinite(value) else f'{100 * value:+.{digits}f} %'
+
+
+def _configuration_lines(config: RigConfiguration, delay) -> list[str]:
+    if not config.known:
+        return ['The rig\'s parameters were not available (no plant node answered, no configuration in the bag): '
+                'measurements only.']
+    v = config.vehicle
+    lines = [f'Parameters read from the {"running nodes" if config.source == "nodes" else "recorded configuration"}.',
+             '',
+             f'Vehicle: m1 = {v.m1:g} kg, m2 = {v.m2:g} kg, k1 = {v.k1:g} N/m, k2 = {v.k2:g} N/m, '
+             f'zeta1 = {v.zeta1:g}, zeta_min = {v.zeta_min:g}, zeta_max = {v.zeta_max:g} '
+             f'(c_min = {v.c_min:.3f}, c_max = {v.c_max:.3f} N s/m).', '',
+             f'Plant: mode `{config.plant.get("mode", "lockstep")}`, damper_mode `{config.damper_mode}`, '
+             f'h = {config.period_s:g} s, {config.plant.get("substeps", 2)} RK4 sub-steps, '
+             f'passive reference zeta = {config.passive_zeta:g}.']
+    if not config.passive:
+        c = config.controller
+        lines += ['', f'Controller: law `{config.law}`, delay_applies_to `{c.get("delay_applies_to")}`, '
+                      f'initial_command `{c.get("initial_command", "c_min")}`.', '',
+                  f'Delay: configured tau = {config.tau_s:g} s, effective (whole control periods) '
+                  f'{config.effective_tau_s:g} s, realized (measured from the commands against the states) '
+                  + (f'{delay.realized_delay_s:.6f} s (spread {delay.spread_s:.2g} s over '
+                     f'{len(delay.lags_ns)} sampled commands).' if delay.lags_ns else 'n/a (no commands matched).')]
+    road = config.parameters.get('road')
+    if road:
+        shown = {k: road[k] for k in sorted(road) if k.startswith(('profile', 'stepped_sine', 'harmonic', 'sample'))}
+        lines += ['', 'Road: ' + ', '.join(f'{k} = {shown[k]}' for k in shown) + '.']
+    return lines
+
+
+def _plot(path: Path, config: RigConfiguration, rows, label: str) -> None:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    fig, (ax_t, ax_d) = plt.subplots(2, 1, figsize=(9, 9), gridspec_kw={'height_ratios': [3, 1.4]}, sharex=True)
+    freqs = np.array([r['freq_hz'] for r in rows]) if rows else np.array([0.5, 20.0])
+    f_line = np.geomspace(max(0.2, freqs.min() / 1.5), freqs.max() * 1.3, 160)
+    if config.known and not configuration_problem(config):
+        vehicle = config.vehicle
+        ax_t.loglog(f_line, passive_transmissibility(vehicle, f_line, vehicle.damping_from_ratio(config.passive_zeta)),
+                    'k-', lw=1, label=f'passive, exact (zeta = {config.passive_zeta:g})')
+        predictions = Predictions(config)
+        if predictions.averaged:
+            ax_t.loglog(f_line, predictions.curve(f_line), '--', color='tab:green', lw=1.2,
+                        label='averaging method (first order)')
+    if rows:
+        ax_t.loglog(freqs, [r['offline_max_ratio'] for r in rows], 's', mfc='none', color='tab:gray', ms=7,
+                    label='offline numerics, continuous-time delayed system (DDE), max')
+        if any(math.isfinite(r['replica_peak_ratio']) for r in rows):
+            ax_t.loglog(freqs, [r['replica_peak_ratio'] for r in rows], '-', color='tab:red', lw=0.8, alpha=0.5,
+                        label='offline replica of the discretized loop, peak')
+        ax_t.loglog(freqs, [r['peak_ratio'] for r in rows], 'o', mfc='none', color='tab:red',
+                    label='live rig: peak (paper measure)')
+        ax_t.loglog(freqs, [r['harmonic_ratio'] for r in rows], 'x', color='tab:blue', label='live rig: first harmonic')
+        unstable = [r for r in rows if r['averaging_stable'] is False]
+        if unstable:
+            ax_t.loglog([r['freq_hz'] for r in unstable], [r['averaging_ratio'] for r in unstable], 'v', color='m',
+                        label='averaging: unstable steady state')
+        ax_d.semilogx(freqs, [100 * r['harmonic_vs_averaging'] for r in rows], 'x-', color='tab:green',
+                      label='first harmonic vs averaging')
+        ax_d.semilogx(freqs, [100 * r['peak_vs_offline'] for r in rows], 'o-', mfc='none', color='tab:gray',
+                      label='peak vs DDE (continuous time)')
+        ax_d.semilogx(freqs, [100 * r['peak_vs_replica'] for r in rows], '.-', color='tab:red',
+                      label='peak vs replica (same discretized loop)')
+    ax_t.set_ylabel('body transmissibility |x2| / b')
+    ax_t.set_title(f'skyhook rig, live analysis: {label}\nh = {config.period_s:g} s', fontsize=10)
+    ax_t.grid(True, which='both', alpha=0.3)
+    ax_t.legend(fontsize=8)
+    ax_d.axhline(0.0, color='k', lw=0.6)
+    ax_d.set_xlabel('excitation frequency (found from the road), Hz')
+    ax_d.set_ylabel('live - reference, %')
+    ax_d.grid(True, which='both', alpha=0.3)
+    ax_d.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

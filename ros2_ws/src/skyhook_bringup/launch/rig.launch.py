@@ -1,0 +1,132 @@
+"""ros2 launch skyhook_bringup rig.launch.py: the rig on a full ROS 2 install.
+
+Starts the same nodes from the same parameter file as the project's launcher
+(python -m skyhook_bringup.launcher). Examples:
+    ros2 launch skyhook_bringup rig.launch.py
+    ros2 launch skyhook_bringup rig.launch.py delay_model:=coefficient tau_s:=0.02
+    ros2 launch skyhook_bringup rig.launch.py delay_model:=passive profile:=harmonic freq_hz:=1.3
+    ros2 launch skyhook_bringup rig.launch.py freqs_hz:="[1.0, 1.3, 5.0]" record:=true bag:=/tmp/run1
+The analysis node writes its report into report_dir when the plant has finished; then
+the launch shuts down (the recorder, if any, finalizes its bag).
+"""
+
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import yaml
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
+from launch.event_handlers import OnProcessExit, OnShutdown
+from launch.events import Shutdown
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+from skyhook_bringup.rig_plan import (
+    ANALYSIS,
+    CONTROLLER,
+    OBSERVER_TRANSPORT_ENV,
+    PLANT,
+    RECORDER,
+    ROAD,
+    load_parameters,
+    plan_rig,
+)
+from skyhook_common.delay_models import MODEL_NAMES, model_settings
+
+ARGUMENTS = [
+    ('config', os.path.join(get_package_share_directory('skyhook_bringup'), 'config', 'paper.yaml'),
+     'ROS parameter file shared by all rig nodes'),
+    ('mode', 'lockstep', 'plant stepping: lockstep | realtime'),
+    ('delay_model', 'paper', 'paper | force | coefficient | passive (no controller)'),
+    ('tau_s', '0.01', 'transport delay, s'),
+    ('law', 'skyhook_on_off', 'control law name'),
+    ('profile', '', 'road profile override: harmonic | stepped_sine | chirp | iso8608 | bump ("" = from config)'),
+    ('freq_hz', '1.3', 'harmonic road frequency, Hz (with profile:=harmonic)'),
+    ('freqs_hz', '', 'stepped-sine frequencies, Hz, e.g. "[1.0, 1.3, 5.0]" ("" = from config)'),
+    ('dwell_s', '0.0', 'stepped-sine dwell per frequency, s (0 = from config)'),
+    ('duration_s', '0.0', 'plant: sim time to run, s (0 = until the road ends)'),
+    ('record', 'false', 'record every rig topic with the recorder: true | false'),
+    ('bag', 'skyhook_rig_bag', 'bag directory the recorder writes (must not exist)'),
+    ('observer_transport', 'default', 'DDS transport of the recorder and the analysis: default | udp'),
+    ('report_dir', 'skyhook_rig_report', 'where the analysis node writes report.md, CSV, PNG ("" = no report)'),
+]
+
+#: After a Ctrl-C the analysis writes its report (offline replica, DDE, averaging: about a
+#: minute for the main job on a cold cache) and the recorder finalizes its bag; launch's
+#: default of 5 s before SIGTERM and 5 s more before SIGKILL would cut both short.
+OBSERVER_STOP_TIMEOUTS = {'analysis': {'sigterm_timeout': '300', 'sigkill_timeout': '10'},
+                          'recorder': {'sigterm_timeout': '60', 'sigkill_timeout': '10'}}
+
+
+def _nodes(context):
+    # Discovery stays on this host unless the user has chosen otherwise (the nodes inherit it).
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    arg = {name: LaunchConfiguration(name).perform(context) for name, _, _ in ARGUMENTS}
+    if arg['observer_transport'] not in OBSERVER_TRANSPORT_ENV:
+        raise ValueError(f"observer_transport '{arg['observer_transport']}' must be one of "
+                         f"{', '.join(OBSERVER_TRANSPORT_ENV)}")
+    observer_env = OBSERVER_TRANSPORT_ENV[arg['observer_transport']]
+    if arg['delay_model'] not in MODEL_NAMES:
+        raise ValueError(f"delay_model '{arg['delay_model']}' must be one of {', '.join(MODEL_NAMES)}")
+    applies_to, damper_mode = model_settings(arg['delay_model'])
+    overrides = {
+        'road': {},
+        'plant': {'mode': arg['mode'], 'damper_mode': damper_mode, 'duration_s': float(arg['duration_s'])},
+        'controller': {'use_sim_time': True, 'law': arg['law'], 'tau_s': float(arg['tau_s']),
+                       'delay_applies_to': applies_to or 'command'},
+    }
+    record = arg['record'].lower() in ('true', '1', 'yes')
+    overrides['analysis'] = {'use_sim_time': True, 'report_dir': os.path.abspath(arg['report_dir'])
+                             if arg['report_dir'] else ''}
+    if record:
+        overrides['recorder'] = {'use_sim_time': True, 'output': os.path.abspath(arg['bag'])}
+    if arg['freqs_hz']:
+        overrides['road'].update({'profile': 'stepped_sine',
+                                  'stepped_sine.freqs_hz': [float(f) for f in yaml.safe_load(arg['freqs_hz'])]})
+    if float(arg['dwell_s']) > 0:
+        overrides['road']['stepped_sine.dwell_s'] = [float(arg['dwell_s'])]
+    if arg['profile']:
+        overrides['road']['profile'] = arg['profile']
+        if arg['profile'] == 'harmonic':
+            overrides['road']['harmonic.freq_hz'] = float(arg['freq_hz'])
+            overrides['road']['harmonic.duration_s'] = float(arg['duration_s'])
+    # One merged file, as the project's launcher writes: a dict after the file would be a
+    # wildcard entry and lose against the file's node sections.
+    plan = plan_rig(load_parameters(arg['config']), overrides, record=record, bounded=False)
+    if float(arg['duration_s']) > 0:
+        plan.params['plant']['duration_s'] = float(arg['duration_s'])
+    merged_dir = Path(tempfile.mkdtemp(prefix='skyhook_rig_'))
+    merged = plan.write(merged_dir / 'params.yaml')
+    # The nodes read the file at start-up; it goes with the launch.
+    nodes = [RegisterEventHandler(OnShutdown(on_shutdown=lambda event, context: shutil.rmtree(merged_dir, True)))]
+    if record:
+        nodes.append(Node(package=RECORDER.package, executable=RECORDER.executable, name=RECORDER.name,
+                          output='screen', parameters=[merged], additional_env=observer_env,
+                          **OBSERVER_STOP_TIMEOUTS['recorder']))
+    analysis = Node(package=ANALYSIS.package, executable=ANALYSIS.executable, name=ANALYSIS.name,
+                    output='screen', parameters=[merged], additional_env=observer_env,
+                    **OBSERVER_STOP_TIMEOUTS['analysis'])
+    # The analysis finishes (report written) once the plant has gone: then stop the rest,
+    # so the recorder finalizes its bag.
+    nodes += [
+        analysis,
+        RegisterEventHandler(OnProcessExit(target_action=analysis, on_exit=[
+            EmitEvent(event=Shutdown(reason='the analysis has finished'))])),
+        Node(package=ROAD.package, executable=ROAD.executable, name=ROAD.name, output='screen',
+             parameters=[merged]),
+        Node(package=PLANT.package, executable=PLANT.executable, name=PLANT.name, output='screen',
+             parameters=[merged]),
+    ]
+    if plan.with_controller:
+        nodes.append(Node(package=CONTROLLER.package, executable=CONTROLLER.executable, name=CONTROLLER.name,
+                          output='screen', parameters=[merged]))
+    return nodes
+
+
+def generate_launch_description():
+    return LaunchDescription(
+        [DeclareLaunchArgument(name, default_value=default, description=text) for name, default, text in ARGUMENTS]
+        + [OpaqueFunction(function=_nodes)])

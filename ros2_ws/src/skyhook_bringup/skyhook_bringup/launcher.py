@@ -1,0 +1,299 @@
+"""The project's own rig launcher, for machines without ros2cli/launch.
+
+Starts the rig's nodes as processes (as `ros2 run` would) from one ROS parameter file,
+shows the sweep's progress, stops every node cleanly at the end or on Ctrl-C, lets the
+analysis node write the run's report, prints its summary table and exits non-zero if a
+node failed. A recorder that fails does not stop the rig (the run goes on unrecorded and
+the launcher exits 1 at the end); any other node that fails stops it. `ros2 launch skyhook_bringup
+rig.launch.py` starts the same nodes from the same file on a full ROS install.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import yaml
+
+from skyhook_bringup.node_processes import LAUNCHER_DOMAIN_IDS, NodeProcess, NodeProcessError, claim_domain_id
+from skyhook_bringup.rig_plan import (
+    ANALYSIS,
+    OBSERVER_TRANSPORT_ENV,
+    OBSERVERS,
+    PLANT,
+    RECORDER,
+    ROAD,
+    LaunchError,
+    default_config_path,
+    delay_model_overrides,
+    load_parameters,
+    plan_rig,
+)
+from skyhook_common.delay_models import MODEL_NAMES
+
+READY_TIMEOUT_S = 60.0
+REPORT_TIMEOUT_S = 600.0   # the analysis node's report includes the offline numerics
+
+
+class Progress:
+    """A one-line progress bar on stderr, fed with sim time."""
+
+    def __init__(self, total_s: float, stream=sys.stderr):
+        self.total_s = total_s
+        self._stream = stream
+        self._started = time.monotonic()
+        self._last_draw = 0.0
+        self._interactive = stream.isatty()
+
+    def update(self, sim_s: float, force: bool = False) -> None:
+        now = time.monotonic()
+        if not force and now - self._last_draw < (0.2 if self._interactive else 10.0):
+            return
+        self._last_draw = now
+        fraction = min(1.0, sim_s / self.total_s) if self.total_s > 0 else 0.0
+        elapsed = now - self._started
+        eta = elapsed * (1 - fraction) / fraction if fraction > 0 else float('nan')
+        bar = '#' * int(30 * fraction) + '-' * (30 - int(30 * fraction))
+        line = (f'[{bar}] {100 * fraction:5.1f}%  sim {sim_s:7.1f}/{self.total_s:.1f} s  '
+                f'wall {elapsed:6.1f} s  eta {eta:6.1f} s  ({sim_s / elapsed if elapsed else 0:.2f}x real time)')
+        self._stream.write(('\r' if self._interactive else '') + line + ('' if self._interactive else '\n'))
+        self._stream.flush()
+
+    def close(self) -> None:
+        if self._interactive:
+            self._stream.write('\n')
+
+
+class ClockWatch:
+    """In-process reader of the newest /clock (best effort, depth 1), for the progress bar."""
+
+    def __init__(self):
+        import rclpy
+        from rclpy.node import Node
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+
+        from skyhook_common.ros import DirectReader, ignore
+        from skyhook_common.stamps import stamp_to_ns
+        from skyhook_common.topics import CLOCK
+        self._rclpy = rclpy
+        self._stamp_to_ns = stamp_to_ns
+        self._context = rclpy.Context()
+        rclpy.init(context=self._context)
+        self.node = Node('_rig_launcher', context=self._context)
+        self._sub = self.node.create_subscription(Clock, CLOCK, ignore,
+                                                  QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+        self._reader = DirectReader(self.node, [self._sub])
+        self._sim_ns = 0
+
+    @property
+    def sim_time_s(self) -> float:
+        while (msg := self._reader.take(self._sub)) is not None:
+            self._sim_ns = max(self._sim_ns, self._stamp_to_ns(msg.clock))
+        return self._sim_ns * 1e-9
+
+    def close(self):
+        self.node.destroy_node()
+        self._rclpy.shutdown(context=self._context)
+
+
+def parse_args(argv):
+    parser = argparse.ArgumentParser(
+        prog='rig', description='Run the skyhook rig end to end: road, plant (and controller), with report.')
+    parser.add_argument('--config', type=Path, default=None, help='ROS parameter file (default: config/paper.yaml)')
+    parser.add_argument('--out', type=Path, default=Path('out/rig'), help='output folder (default: out/rig)')
+    parser.add_argument('--mode', choices=('lockstep', 'realtime'), default=None, help='plant stepping mode')
+    parser.add_argument('--delay-model', choices=MODEL_NAMES, default=None,
+                        help='delay model (default from the config: paper); passive runs no controller')
+    parser.add_argument('--tau-s', type=float, default=None, help='controller transport delay, s')
+    parser.add_argument('--law', default=None, help='control law (default from the config: skyhook_on_off)')
+    parser.add_argument('--freqs-hz', type=float, nargs='+', default=None, help='stepped-sine frequencies, Hz')
+    parser.add_argument('--dwell-s', type=float, default=None, help='dwell per frequency, s')
+    parser.add_argument('--timeout-s', type=float, default=3600.0, help='stop the rig after this wall time, s')
+    parser.add_argument('--bag', type=Path, default=None,
+                        help='record every rig topic into this rosbag2 bag (default: OUT/bag, replaced each run)')
+    parser.add_argument('--no-record', action='store_true', help='do not record a bag')
+    parser.add_argument('--observer-transport', choices=tuple(OBSERVER_TRANSPORT_ENV), default='default',
+                        help='DDS transport of the recorder and the analysis: default (Fast DDS: shared memory '
+                             'on this host) or udp (UDPv4 loopback; faster for the loop on the 2-core test '
+                             'machine, see docs/benchmarks.md)')
+    parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE:NAME=VALUE',
+                        help='override one parameter, e.g. -p plant:passive_zeta=0.3 (repeatable)')
+    return parser.parse_args(argv)
+
+
+def _parse_override(text: str):
+    try:
+        node, rest = text.split(':', 1)
+        name, value = rest.split('=', 1)
+    except ValueError:
+        raise LaunchError(f"override '{text}' is not NODE:NAME=VALUE") from None
+    return node, name, yaml.safe_load(value)
+
+
+def main(argv=None) -> int:
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    try:
+        if 'ROS_DOMAIN_ID' not in os.environ:     # a domain of its own, held for the run
+            domain_id, _lock = claim_domain_id(LAUNCHER_DOMAIN_IDS)
+            os.environ['ROS_DOMAIN_ID'] = str(domain_id)
+        return run(args)
+    except (LaunchError, NodeProcessError) as err:
+        print(f'error: {err}', file=sys.stderr)
+        return 2
+
+
+def run(args) -> int:
+    config = args.config or default_config_path()
+    overrides: dict = {}
+    if args.mode:
+        overrides.setdefault('plant', {})['mode'] = args.mode
+    if args.delay_model:
+        for node, values in delay_model_overrides(args.delay_model).items():
+            overrides.setdefault(node, {}).update(values)
+    if args.tau_s is not None:
+        overrides.setdefault('controller', {})['tau_s'] = args.tau_s
+    if args.law:
+        overrides.setdefault('controller', {})['law'] = args.law
+    if args.freqs_hz:
+        overrides.setdefault('road', {}).update({'profile': 'stepped_sine', 'stepped_sine.freqs_hz': args.freqs_hz})
+    if args.dwell_s:
+        overrides.setdefault('road', {})['stepped_sine.dwell_s'] = [args.dwell_s]
+    for text in args.param:
+        node, name, value = _parse_override(text)
+        overrides.setdefault(node, {})[name] = value
+    record = not args.no_record
+    plan = plan_rig(load_parameters(config), overrides, record=record)
+    params, specs, duration_s, with_controller = plan.params, plan.nodes, plan.duration_s, plan.with_controller
+
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    if record:
+        bag = args.bag or out / 'bag'
+        if args.bag is None and bag.exists():
+            shutil.rmtree(bag)
+        ready_file = out / 'logs' / 'recorder.ready'
+        ready_file.parent.mkdir(parents=True, exist_ok=True)
+        ready_file.unlink(missing_ok=True)
+        params['recorder'].update({'output': str(bag), 'use_sim_time': True, 'ready_file': str(ready_file)})
+        if with_controller:
+            params['recorder']['ready_topics'] = ['/damper/command']
+    params['analysis'].setdefault('report_dir', str(out.resolve()))
+    params['analysis'].setdefault('use_sim_time', True)
+    run_params = plan.write(out / 'params.yaml')
+    print(f'skyhook rig: {config} -> {out}  (ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]}, '
+          f'{duration_s:.1f} s of road)', file=sys.stderr)
+    clock = ClockWatch()
+    processes = []
+    failed = []
+    recorder_lost = False
+    stopped_by_user = False
+    try:
+        for spec in specs:
+            if spec is ROAD and record:
+                _wait_for_file(ready_file, processes)
+            env = OBSERVER_TRANSPORT_ENV[args.observer_transport] if spec in OBSERVERS else {}
+            processes.append(NodeProcess(spec.package, spec.executable, out / 'logs' / f'{spec.name}.log',
+                                         params_files=[run_params], node_name=spec.name,
+                                         env={**os.environ, **env} if env else None))
+        progress = Progress(duration_s)
+        deadline = time.monotonic() + args.timeout_s
+        plant = processes[specs.index(PLANT)]
+        analysis = processes[specs.index(ANALYSIS)]
+        while plant.returncode is None:
+            if time.monotonic() > deadline:
+                raise LaunchError(f'rig still running after --timeout-s {args.timeout_s} s')
+            recorder_lost = _check_processes(processes, recorder_lost)
+            progress.update(clock.sim_time_s)
+            time.sleep(0.1)
+        progress.update(clock.sim_time_s, force=True)
+        progress.close()
+        if plant.returncode != 0:
+            raise LaunchError(f'plant exited with code {plant.returncode}; see {plant.log_path}')
+        # The analysis node finishes by itself once the plant has gone: last dwell, report.
+        print('analysis: measuring the last dwell and writing the report', file=sys.stderr)
+        report_deadline = time.monotonic() + REPORT_TIMEOUT_S
+        while analysis.returncode is None and time.monotonic() < report_deadline:
+            recorder_lost = _check_processes(processes, recorder_lost)
+            time.sleep(0.1)
+    except KeyboardInterrupt:
+        stopped_by_user = True
+        print('\nstopping the rig (Ctrl-C)', file=sys.stderr)
+    except LaunchError as err:
+        print(f'\nerror: {err}', file=sys.stderr)
+    finally:
+        for proc in reversed(processes):
+            code = proc.stop(grace_s=REPORT_TIMEOUT_S if proc.name == ANALYSIS.name else 5.0)
+            if code != 0:
+                failed.append((proc.name, code, proc.log_path))
+        clock.close()
+    print('\nnode                           exit  log', file=sys.stderr)
+    for proc in processes:
+        print(f'{proc.name:30s} {proc.returncode:4d}  {proc.log_path}', file=sys.stderr)
+    if failed or stopped_by_user:
+        return 1 if failed else 130
+    report = out / 'report.md'
+    if not report.exists():
+        print(f'error: the analysis node wrote no report; see {analysis.log_path}', file=sys.stderr)
+        return 1
+    print_summary(out / 'analysis.json')
+    print(f'\nreport: {report}', file=sys.stderr)
+    if record:
+        print(f'bag: {params["recorder"]["output"]}', file=sys.stderr)
+    return 0
+
+
+def _check_processes(processes, recorder_lost: bool) -> bool:
+    """Raise if a node other than the recorder failed; warn once if the recorder did."""
+    for proc in processes:
+        if proc.returncode in (None, 0):
+            continue
+        if proc.name != f'{RECORDER.package}/{RECORDER.executable}':
+            raise LaunchError(f'{proc.name} exited with code {proc.returncode}; see {proc.log_path}')
+        if not recorder_lost:
+            print(f'\nwarning: the recorder exited with code {proc.returncode} (see {proc.log_path}); '
+                  'the rig goes on without recording', file=sys.stderr)
+        recorder_lost = True
+    return recorder_lost
+
+
+def print_summary(analysis_json: Path, stream=sys.stderr) -> None:
+    """The per-dwell table of the analysis node's results, on the terminal."""
+    import json
+    document = json.loads(analysis_json.read_text(encoding='utf-8'))
+    print(f'\n{document["label"]}', file=stream)
+    print(f'{"f (Hz)":>9} {"peak":>9} {"1st harm":>9} {"replica":>9} {"DDE max":>9} {"averaging":>9} {"vs avg":>8} '
+          f'{"passive":>9} {"steady":>6}', file=stream)
+    for r in document['dwells']:
+        print(f'{r["freq_hz"]:9.4f} {r["peak_ratio"]:9.5f} {r["harmonic_ratio"]:9.5f} {r["replica_peak_ratio"]:9.5f} '
+              f'{r["offline_max_ratio"]:9.5f} '
+              f'{r["averaging_ratio"]:9.5f} {100 * r["harmonic_vs_averaging"]:+7.2f}% '
+              f'{r["passive_exact_ratio"]:9.5f} {"yes" if r["steady"] else "no":>6}', file=stream)
+    for warning in document.get('warnings', []):
+        print(f'warning: {warning}', file=stream)
+    ride = document['ride']
+    print(f'ride: Wk-weighted rms body acceleration {ride["weighted_body_accel_rms_mps2"]:.4g} m/s2, rms stroke '
+          f'{1e3 * ride["stroke_rms_m"]:.4g} mm, rms dynamic tyre load '
+          f'{100 * ride["dynamic_tyre_load_rms_ratio"]:.3g} % '
+          f'of static; realized delay {document["delay"]["realized_s"]} s', file=stream)
+
+
+def _wait_for_file(path: Path, processes) -> None:
+    """Wait for the recorder's ready file; fail if a started node died meanwhile."""
+    deadline = time.monotonic() + READY_TIMEOUT_S
+    while not path.exists():
+        for proc in processes:
+            if proc.returncode not in (None, 0):
+                raise LaunchError(f'{proc.name} exited with code {proc.returncode}; see {proc.log_path}')
+        if time.monotonic() > deadline:
+            raise LaunchError(f'the recorder did not get ready within {READY_TIMEOUT_S:g} s ({path})')
+        time.sleep(0.05)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,226 @@
+"""The rig plan: which nodes run, with which merged parameters and which readers to wait for.
+
+One plan serves the project's launcher, `ros2 launch skyhook_bringup rig.launch.py`, the
+soak run, the benchmarks, the sample-bag script and the tests, so the rules below are
+written once: the node list and start order, `/**` merged into every node section, the
+overrides of a run, the plant's duration from the road, and the readers each publisher
+waits for before step 0 (each DDS reader matches each topic on its own, so every topic a
+reader needs from step 0 is waited for).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from skyhook_common import topics
+from skyhook_common.delay_models import model_settings
+from skyhook_common.errors import ParameterError
+
+DEFAULT_CONFIG = 'paper.yaml'
+
+
+class LaunchError(RuntimeError):
+    """The rig cannot be launched as configured."""
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One rig node: package, executable, node name (its section in the parameter file)."""
+
+    package: str
+    executable: str
+    name: str
+
+
+ROAD = NodeSpec('skyhook_plant', 'road_node', 'road')
+PLANT = NodeSpec('skyhook_plant', 'plant_node', 'plant')
+CONTROLLER = NodeSpec('skyhook_controller', 'controller_node', 'controller')
+RECORDER = NodeSpec('skyhook_recording', 'recorder_node', 'recorder')
+ANALYSIS = NodeSpec('skyhook_analysis', 'analysis_node', 'analysis')
+OBSERVERS = (RECORDER, ANALYSIS)
+# --observer-transport udp: Fast DDS's own switch, for the observers' processes only; the
+# loop (road, plant, controller) keeps the default shared-memory transport among itself.
+OBSERVER_TRANSPORT_ENV = {'default': {}, 'udp': {'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'}}
+
+#: node name -> the per-step topics it reads from step 0
+READS = {
+    CONTROLLER.name: (topics.PLANT_STATE,),
+    ANALYSIS.name: (topics.PLANT_STATE, topics.PLANT_SIGNALS, topics.ROAD_PROFILE, topics.DAMPER_COMMAND),
+    RECORDER.name: (topics.CLOCK, topics.PLANT_STATE, topics.PLANT_SIGNALS, topics.ROAD_PROFILE,
+                    topics.DAMPER_COMMAND),
+    ROAD.name: (topics.CLOCK,),
+    PLANT.name: (topics.ROAD_PROFILE, topics.DAMPER_COMMAND),
+}
+#: (publishing node, topic) -> the node's parameter that says how many readers to wait for
+READER_PARAMETERS = {
+    (PLANT.name, topics.PLANT_STATE): 'min_state_subscribers',
+    (PLANT.name, topics.PLANT_SIGNALS): 'min_signals_subscribers',
+    (PLANT.name, topics.CLOCK): 'min_clock_subscribers',
+    (ROAD.name, topics.ROAD_PROFILE): 'min_subscribers',
+    (CONTROLLER.name, topics.DAMPER_COMMAND): 'min_command_subscribers',
+}
+
+
+def reader_counts(nodes: Iterable[str], extra_readers: Mapping[str, int] | None = None) -> dict:
+    """publisher -> {parameter: readers to wait for}, for a rig of the named nodes.
+
+    Args:
+        nodes: node names of the rig (road, plant, controller, recorder, analysis).
+        extra_readers: topic -> readers outside the rig (a test's probe, a benchmark's
+            observer) to wait for as well.
+    """
+    names = set(nodes)
+    counts: dict = {}
+    for (publisher, topic), parameter in READER_PARAMETERS.items():
+        if publisher not in names:
+            continue
+        readers = sum(topic in READS[name] for name in names) + (extra_readers or {}).get(topic, 0)
+        counts.setdefault(publisher, {})[parameter] = readers
+    return counts
+
+
+def default_config_path() -> Path:
+    """config/paper.yaml from the installed share folder (or the source tree)."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        path = Path(get_package_share_directory('skyhook_bringup')) / 'config' / DEFAULT_CONFIG
+        if path.exists():
+            return path
+    except (ImportError, LookupError):
+        pass
+    return Path(__file__).resolve().parents[1] / 'config' / DEFAULT_CONFIG
+
+
+def load_parameters(path: Path) -> dict:
+    """{node name: {parameter: value}} from a ROS parameter file, `/**` merged into each node.
+
+    Nested mappings become dotted names (stepped_sine: {freqs_hz: ...} -> stepped_sine.freqs_hz).
+
+    Raises:
+        LaunchError: the file is missing or not a ROS parameter file.
+    """
+    try:
+        document = yaml.safe_load(Path(path).read_text(encoding='utf-8'))
+    except OSError as err:
+        raise LaunchError(f'cannot read parameter file {path}: {err.strerror}') from None
+    except yaml.YAMLError as err:
+        raise LaunchError(f'{path} is not valid YAML: {err}') from None
+    if not isinstance(document, dict):
+        raise LaunchError(f'{path} is not a ROS parameter file (expected node sections)')
+    flat = {}
+    for node, section in document.items():
+        if not isinstance(section, dict) or 'ros__parameters' not in section:
+            raise LaunchError(f"{path}: section '{node}' has no ros__parameters")
+        flat[node.lstrip('/')] = _flatten(section['ros__parameters'])
+    shared = flat.pop('**', {})
+    return {node: {**shared, **params} for node, params in flat.items()} | {'**': shared}
+
+
+def _flatten(mapping: dict, prefix: str = '') -> dict:
+    out = {}
+    for key, value in mapping.items():
+        if isinstance(value, dict):
+            out.update(_flatten(value, f'{prefix}{key}.'))
+        else:
+            out[f'{prefix}{key}'] = value
+    return out
+
+
+def write_parameters(path: Path, params: dict) -> Path:
+    """Write {node: {dotted name: value}} as a ROS parameter file (nested sections).
+
+    The rig gets one file with every override merged in: a `-p` on the command line
+    would lose against a node's own section in a file.
+    """
+    document = {}
+    for node, values in params.items():
+        if node == '**':
+            continue
+        section: dict = {}
+        for name, value in sorted(values.items()):
+            target = section
+            *parents, leaf = name.split('.')
+            for parent in parents:
+                target = target.setdefault(parent, {})
+            target[leaf] = list(value) if isinstance(value, tuple) else value
+        document[node] = {'ros__parameters': section}
+    path.write_text(yaml.safe_dump(document, sort_keys=False), encoding='utf-8')
+    return path
+
+
+def road_duration_s(road_params: dict) -> float:
+    """Length of the configured road, s (from the same profile classes the road node uses)."""
+    from skyhook_plant.road import profile_from_parameters
+    return profile_from_parameters(road_params).duration_s
+
+
+def delay_model_overrides(delay_model: str) -> dict:
+    """{node: {parameter: value}} that select a delay model (docs/design.md, "Transport delay")."""
+    applies_to, damper_mode = model_settings(delay_model)
+    overrides = {PLANT.name: {'damper_mode': damper_mode}}
+    if applies_to is not None:
+        overrides[CONTROLLER.name] = {'delay_applies_to': applies_to}
+    return overrides
+
+
+@dataclass
+class RigPlan:
+    """The nodes of one run in start order and their merged parameters ({node: {name: value}})."""
+
+    nodes: list[NodeSpec]
+    params: dict
+    duration_s: float
+    record: bool
+    with_controller: bool
+    notes: list[str] = field(default_factory=list)
+
+    def section(self, node: NodeSpec) -> dict:
+        return self.params[node.name]
+
+    def write(self, path: Path) -> Path:
+        """The plan's parameter file (one section per node of the plan)."""
+        return write_parameters(path, {spec.name: self.params[spec.name] for spec in self.nodes})
+
+
+def plan_rig(params: dict, overrides: Mapping[str, Mapping] = (), record: bool = True,
+             with_analysis: bool = True, extra_readers: Mapping[str, int] | None = None,
+             bounded: bool = True) -> RigPlan:
+    """The rig for `params` (from load_parameters) with `overrides` ({node: {name: value}}).
+
+    Start order: the recorder, the controller (it answers whoever asks), the analysis,
+    then road and plant, which wait for their readers; stop in reverse, so the bag is
+    finished last. A passive plant (damper_mode passive) runs no controller. The plant
+    runs for the road's duration (`bounded`; else an endless road runs until stopped);
+    reader counts a user gave stay.
+
+    Raises:
+        LaunchError: the road is invalid, or has no end in a bounded plan.
+    """
+    params = {node: dict(values) for node, values in params.items()}
+    shared = params.get('**', {})
+    for node, values in dict(overrides).items():
+        params.setdefault(node, dict(shared)).update(values)
+    for name in (ROAD.name, PLANT.name):
+        params.setdefault(name, dict(shared))
+    with_controller = params[PLANT.name].get('damper_mode', 'force') != 'passive'
+    nodes = (([RECORDER] if record else []) + ([CONTROLLER] if with_controller else [])
+             + ([ANALYSIS] if with_analysis else []) + [ROAD, PLANT])
+    for spec in nodes:
+        params.setdefault(spec.name, dict(shared))
+    try:
+        duration_s = road_duration_s(params[ROAD.name])
+    except ParameterError as err:
+        raise LaunchError(f'road: {err}') from None
+    if math.isfinite(duration_s):
+        params[PLANT.name]['duration_s'] = duration_s
+    elif bounded:
+        raise LaunchError('the road has no end: give the road a duration_s for a launched run')
+    for node, counts in reader_counts([spec.name for spec in nodes], extra_readers).items():
+        for name, count in counts.items():
+            params[node].setdefault(name, count)
+    return RigPlan(nodes, params, duration_s, record, with_controller)

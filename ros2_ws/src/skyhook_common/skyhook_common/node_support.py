@@ -1,0 +1,228 @@
+"""What every rig node shares: start-up, parameter objects from ROS parameters, stop
+signals, diagnostics. (rclpy side; the rules themselves live in the plain modules.)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import signal
+import sys
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import ParameterDescriptor, ParameterEvent
+from rclpy.duration import Duration
+from rclpy.qos import qos_profile_parameter_events
+from rclpy.signals import SignalHandlerOptions
+
+from skyhook_common.errors import ParameterError
+from skyhook_common.topics import DIAGNOSTICS
+from skyhook_common.vehicle import QuarterCarParams
+
+EXIT_BAD_PARAMETER = 2
+EXIT_RUNTIME_FAILURE = 3
+
+
+class StopFlag:
+    """Set by SIGINT/SIGTERM; the nodes' loops wait with short timeouts and check it."""
+
+    def __init__(self):
+        self.requested = False
+        self.signal_name = ''
+        signal.signal(signal.SIGINT, self._handle)
+        signal.signal(signal.SIGTERM, self._handle)
+
+    def _handle(self, signum, _frame):
+        self.requested = True
+        self.signal_name = signal.Signals(signum).name
+
+    def __bool__(self) -> bool:
+        return self.requested
+
+
+def init_ros(args=None) -> StopFlag:
+    """rclpy.init with the nodes' own signal handling (loops check the returned flag)."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    return StopFlag()
+
+
+class ParameterAnnouncer:
+    """Re-announces a node's parameters on /parameter_events (as changed, same values).
+
+    A node announces each parameter once, as it declares it, at start-up: a reader whose
+    match with the node's /parameter_events writer came later (DDS matches each pair on
+    its own) missed that, and the node's parameter services take seconds to be
+    discovered. The analysis node reads the rig's parameters either way; announcing them
+    again once the run has started and at its end lets it have them after a run shorter
+    than service discovery.
+    """
+
+    def __init__(self, node):
+        self._node = node
+        self.publisher = node.create_publisher(ParameterEvent, '/parameter_events', qos_profile_parameter_events)
+
+    def announce(self) -> None:
+        node = self._node
+        event = ParameterEvent(node=node.get_fully_qualified_name(), stamp=node.get_clock().now().to_msg())
+        event.changed_parameters = [parameter.to_parameter_msg()
+                                    for _, parameter in sorted(node.get_parameters_by_prefix('').items())]
+        self.publisher.publish(event)
+
+
+def declare(node, name: str, default, description: str):
+    """Declare a ROS parameter with a description and return its value.
+
+    Typing is dynamic so `-p freq_hz:=2` (an integer) is accepted for a float parameter;
+    the parameter objects validate and convert the values.
+    """
+    descriptor = ParameterDescriptor(description=description, dynamic_typing=True)
+    return node.declare_parameter(name, default, descriptor).value
+
+
+VEHICLE_DESCRIPTIONS = {
+    'm1': 'wheel (unsprung) mass, kg (> 0)',
+    'm2': 'quarter body (sprung) mass, kg (> 0)',
+    'k1': 'tyre stiffness, N/m (> 0)',
+    'k2': 'suspension spring stiffness, N/m (> 0)',
+    'zeta1': 'tyre damping ratio, c1 = 2 zeta1 m1 w1 (>= 0)',
+    'zeta_min': 'soft damper setting as a damping ratio, c_min = 2 zeta_min m2 w2 (0 <= zeta_min <= zeta_max)',
+    'zeta_max': 'hard damper setting as a damping ratio, c_max = 2 zeta_max m2 w2 (>= zeta_min)',
+}
+
+
+def declare_vehicle(node) -> QuarterCarParams:
+    """Declare the vehicle parameters (paper defaults) and build the validated object."""
+    defaults = QuarterCarParams()
+    values = {name: declare(node, name, float(getattr(defaults, name)), VEHICLE_DESCRIPTIONS[name])
+              for name in QuarterCarParams.field_names()}
+    return QuarterCarParams(**values)
+
+
+def declare_dataclass(node, cls, descriptions: dict, prefix: str = ''):
+    """Declare one ROS parameter per init field of a parameter dataclass and build it.
+
+    Infinite float defaults are declared as 0.0 meaning 'none' and mapped back.
+    """
+    kwargs = {}
+    for f in dataclasses.fields(cls):
+        if not f.init:
+            continue
+        default = f.default
+        if isinstance(default, tuple):
+            default = [float(v) for v in default]
+        if isinstance(default, float) and math.isinf(default):
+            value = declare(node, prefix + f.name, 0.0, descriptions.get(f.name, '') + ' (0 = no end)')
+            value = math.inf if value == 0.0 else value
+        else:
+            value = declare(node, prefix + f.name, default, descriptions.get(f.name, ''))
+        kwargs[f.name] = tuple(value) if isinstance(default, list) else value
+    return kwargs
+
+
+class PeerWatch:
+    """Tells a node that the peer it follows (the plant, its clock) has gone after a run.
+
+    Gone means: data was seen, and then either none came for `silent_timeout_s` (a
+    killed process stays discovered until its DDS lease expires), or none came for
+    `gone_timeout_s` and the topic has no publisher left. A timeout of 0 disables its rule.
+    """
+
+    def __init__(self, gone_timeout_s: float, silent_timeout_s: float):
+        self.gone_timeout_s = gone_timeout_s
+        self.silent_timeout_s = silent_timeout_s
+        self._last_seen_s = None
+
+    def seen(self) -> None:
+        self._last_seen_s = time.monotonic()
+
+    def silent_for_s(self) -> float:
+        return 0.0 if self._last_seen_s is None else time.monotonic() - self._last_seen_s
+
+    def gone(self, publisher_count: int) -> bool:
+        if self._last_seen_s is None:
+            return False
+        silent = self.silent_for_s()
+        if self.silent_timeout_s and silent > self.silent_timeout_s:
+            return True
+        return bool(self.gone_timeout_s) and silent > self.gone_timeout_s and publisher_count == 0
+
+
+def flush_publishers(publishers, timeout_s: float = 5.0) -> None:
+    """Wait until reliable subscribers acknowledged everything published (before exit).
+
+    Returns as soon as all is acknowledged, after timeout_s at most in all (one deadline
+    for every publisher: a subscriber that died without leaving the graph, e.g. a killed
+    recorder, never acknowledges, and must not cost timeout_s per publisher). The timeout
+    is longer than Fast DDS's 3 s heartbeat period, so a sample the transport dropped
+    near the end is still repaired; the publishers' repairs run in parallel meanwhile.
+    """
+    deadline_s = time.monotonic() + timeout_s
+    for publisher in publishers:
+        publisher.wait_for_all_acked(Duration(seconds=max(0.0, deadline_s - time.monotonic())))
+
+
+def run_node(node_factory, args=None, startup_errors=(), runtime_errors=(),
+             runtime_exit: int = EXIT_RUNTIME_FAILURE) -> int:
+    """Create the node, run its loop and shut down; exit codes: 0 ok, 2 bad parameter, 3 failure.
+
+    A ParameterError (or one of `startup_errors`) from the constructor becomes one line
+    naming the problem, exit 2; one of `runtime_errors` from the loop becomes one line and
+    `runtime_exit`. Anything else is a bug and keeps its traceback.
+    """
+    stop = init_ros(args)
+    node = None
+    try:
+        try:
+            node = node_factory(stop)
+        except (ParameterError, *startup_errors) as err:
+            print(f'error: {err}', file=sys.stderr, flush=True)
+            return EXIT_BAD_PARAMETER
+        try:
+            status = int(node.run() or 0)
+        except runtime_errors as err:
+            print(f'error: {err}', file=sys.stderr, flush=True)
+            status = runtime_exit
+        # A stop signal that arrives during teardown must not turn a clean exit into death by signal.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        return status
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+class DiagnosticsPublisher:
+    """Publishes one DiagnosticStatus on /diagnostics at most every `interval_s` (wall)."""
+
+    def __init__(self, node, status_name: str, interval_s: float = 1.0):
+        self._pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS, 10)
+        self._node = node
+        self._name = status_name
+        self._interval_s = interval_s
+        self._next_s = 0.0
+
+    @property
+    def publisher(self):
+        return self._pub
+
+    def due(self) -> bool:
+        return time.monotonic() >= self._next_s
+
+    def publish(self, level: int, message: str, values, stamp=None) -> None:
+        """Publish now: level is OK, WARN or ERROR (below), values (key, value) pairs."""
+        self._next_s = time.monotonic() + self._interval_s
+        array = DiagnosticArray()
+        if stamp is not None:
+            array.header.stamp = stamp
+        array.status = [DiagnosticStatus(
+            level=level, name=self._name, message=message,
+            hardware_id=self._node.get_fully_qualified_name(),
+            values=[KeyValue(key=str(k), value=str(v)) for k, v in values])]
+        self._pub.publish(array)
+
+
+OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR

@@ -1,0 +1,45 @@
+"""The rig's topic contract: names, joint names and QoS depth (no rclpy import).
+
+Every rig topic carries standard messages in SI units, stamped in sim time (the plant's
+/clock). docs/design.md has the full topic table.
+"""
+
+CLOCK = '/clock'
+ROAD_PROFILE = '/road/profile'          # sensor_msgs/JointState: name [road], position [x_in], velocity [x_in']
+# sensor_msgs/JointState: name [wheel, body], position [x1, x2], velocity [x1', x2']
+PLANT_STATE = '/plant/state'
+PLANT_SIGNALS = '/plant/signals'        # sensor_msgs/JointState: name SIGNAL_NAMES, position = the values (SI)
+DAMPER_COMMAND = '/damper/command'      # sensor_msgs/JointState: name [suspension_damper], effort [F], velocity [vr]
+DIAGNOSTICS = '/diagnostics'            # diagnostic_msgs/DiagnosticArray
+# sensor_msgs/JointState: name TRANSMISSIBILITY_FIELDS, position = values
+ANALYSIS_TRANSMISSIBILITY = '/analysis/transmissibility'
+ANALYSIS_RIDE = '/analysis/ride'        # sensor_msgs/JointState: name RIDE_FIELDS, position = values
+RIG_CONFIGURATION = '/analysis/rig_configuration'  # std_msgs/String: JSON of the nodes' parameters (transient local)
+
+ROAD_JOINTS = ('road',)
+STATE_JOINTS = ('wheel', 'body')
+COMMAND_JOINTS = ('suspension_damper',)
+SIGNAL_NAMES = ('body_acceleration', 'wheel_acceleration', 'suspension_stroke', 'suspension_velocity',
+                'tyre_deflection', 'tyre_dynamic_force', 'damper_force')
+# Canonical JointState layout of each per-step topic: joint names, filled fields, values per field.
+JOINT_STATE_LAYOUTS = {
+    ROAD_PROFILE: (ROAD_JOINTS, ('position', 'velocity'), (1, 1)),
+    PLANT_STATE: (STATE_JOINTS, ('position', 'velocity'), (2, 2)),
+    PLANT_SIGNALS: (SIGNAL_NAMES, ('position',), (len(SIGNAL_NAMES),)),
+    DAMPER_COMMAND: (COMMAND_JOINTS, ('effort', 'velocity'), (1, 1)),
+}
+# One /analysis/transmissibility message per measured dwell (ratios are |x2| / b; 1/0 for yes/no).
+TRANSMISSIBILITY_FIELDS = (
+    'freq_hz', 'road_amplitude_m', 'peak_ratio', 'harmonic_ratio', 'harmonic_phase_rad', 'steady', 'steady_after_s',
+    'cycle_variation', 'window_s', 'cycles', 'averaging_ratio', 'averaging_stable', 'averaging_max_real_per_s',
+    'peak_vs_averaging',
+    'harmonic_vs_averaging', 'passive_exact_ratio', 'harmonic_vs_passive', 'weighted_body_accel_rms_mps2',
+    'stroke_rms_m', 'dynamic_tyre_load_rms_ratio')
+RIDE_FIELDS = ('duration_s', 'weighted_body_accel_rms_mps2', 'body_accel_rms_mps2', 'stroke_rms_m',
+               'dynamic_tyre_load_rms_ratio')
+
+# Reliable, keep-last history: a subscriber may fall this many messages behind a
+# publisher without losing one (about 20 s of the lockstep rig's full rate). Fast DDS
+# allocates the history as it fills, so an idle deep history costs no memory; a reliable
+# keep-all writer is no alternative here: its publish fails once a reader lags.
+RIG_QOS_DEPTH = 100_000

@@ -1,0 +1,274 @@
+"""Recorder node: writes the rig's topics, as serialized messages, into a rosbag2 bag.
+
+Subscribes (raw, no re-encoding) with the rig's QoS, takes messages straight from the
+subscriptions through a wait set (no executor), stamps each with the sim time of its
+receipt (log time) and the publisher's send time (publish time) and hands it to
+bag.BagWriter. SIGINT/SIGTERM finish the bag (summary + metadata.yaml); a write error
+(disk full) stops the recording and leaves the bag marked incomplete.
+
+Convention "wait for recorder": start the recorder first and start the rig once the
+recorder is ready: its `ready_file` exists (written after its subscriptions are
+created, removed when it stops) and the rig's publishers see its subscriptions
+(`get_subscription_count()`); see docs/recording.md.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+import time
+from pathlib import Path
+
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from skyhook_common.errors import ParameterError
+from skyhook_common.node_support import EXIT_BAD_PARAMETER, EXIT_RUNTIME_FAILURE, declare, run_node
+from skyhook_common.ros import DirectReader, ServiceResponder, drop_time_source_subscription
+from skyhook_common.topics import RIG_QOS_DEPTH
+from skyhook_recording import BagError, BagWriter, OfferedQos, message_type
+from skyhook_recording.config import (
+    IGNORED_TOPICS,
+    LATCHED_TOPICS,
+    ReceiptClock,
+    Received,
+    RecorderConfig,
+    SequenceGaps,
+)
+
+TAKE_BATCH = 2000          # messages taken from one subscription per round (bounds memory)
+WAIT_TIMEOUT_S = 0.1       # how often the loop checks for a stop request
+BATCH_PERIOD_S = 0.02      # after a round, let messages gather this long: ~50 wake-ups/s, not one per message
+GRAPH_POLL_S = 1.0
+STATUS_PERIOD_S = 5.0
+
+
+class RecorderError(Exception):
+    """The recorder cannot start or continue (the message says which topic/file and why)."""
+
+
+def message_class(msgtype: str):
+    """The Python class of 'pkg/msg/Type'.
+
+    Raises:
+        RecorderError: the package or type is not importable.
+    """
+    pkg, _, name = msgtype.partition('/msg/')
+    try:
+        return getattr(importlib.import_module(f'{pkg}.msg'), name)
+    except (ImportError, AttributeError):
+        raise RecorderError(f'message type {msgtype} has no Python module ({pkg}.msg.{name}); '
+                            f'is its package installed and sourced?') from None
+
+
+def offered_qos(profile) -> OfferedQos:
+    """rclpy QoSProfile (as the graph reports a publisher's) -> bag OfferedQos."""
+    return OfferedQos(history=profile.history.name.lower(), depth=int(profile.depth),
+                      reliability=profile.reliability.name.lower(),
+                      durability=profile.durability.name.lower(),
+                      deadline_ns=profile.deadline.nanoseconds, lifespan_ns=profile.lifespan.nanoseconds,
+                      liveliness=profile.liveliness.name.lower(),
+                      liveliness_lease_duration_ns=profile.liveliness_lease_duration.nanoseconds,
+                      avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
+
+
+class _Topic:
+    def __init__(self, name: str, msgtype: str, subscription):
+        self.name = name
+        self.msgtype = msgtype
+        self.subscription = subscription
+        self.bag_id: int | None = None
+        self.single_publisher = True
+
+
+class Recorder(Node):
+    """Records serialized messages of the chosen topics into one bag."""
+
+    def __init__(self, stop):
+        super().__init__('recorder')
+        drop_time_source_subscription(self)
+        self._stop = stop
+        output = declare(self, 'output', '', 'bag directory to create (must not exist)')
+        specs = [s for s in declare(self, 'topics', [''], 'topics to record: "/name" (rig topics) or '
+                                    '"/name=pkg/msg/Type"; empty: every rig topic') if s]
+        self.config = RecorderConfig.from_specs(
+            output, specs,
+            chunk_size_bytes=declare(self, 'chunk_size_bytes', 256 * 1024,
+                                     'MCAP chunk size, bytes (>= 1024); at most this is lost on SIGKILL'),
+            compression=declare(self, 'compression', 'zstd', 'chunk compression: zstd | lz4 | none'),
+            qos_depth=declare(self, 'qos_depth', RIG_QOS_DEPTH, 'keep-last depth of the reliable subscriptions '
+                              '(>= 1; default the rig QoS depth)'),
+            discover=bool(declare(self, 'discover', False, 'also record every other topic on the graph')),
+            ready_file=declare(self, 'ready_file', '', 'file written once the subscriptions exist'),
+            ready_topics=tuple(t for t in declare(self, 'ready_topics', [''], 'topics whose publishers must be '
+                                                  'matched before the ready file is written') if t))
+        if self.config.ready_file:   # a stale file from an earlier run must not announce this one
+            Path(self.config.ready_file).unlink(missing_ok=True)
+        self.qos = QoSProfile(depth=self.config.qos_depth, reliability=ReliabilityPolicy.RELIABLE,
+                              history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
+        for name, msgtype in self.config.topics:   # unknown types fail before the bag exists
+            try:
+                message_type(msgtype)
+            except BagError as exc:
+                raise RecorderError(f'topic {name}: {exc}') from None
+            message_class(msgtype)
+        self.clock = ReceiptClock(self.get_parameter('use_sim_time').value)
+        self.gaps = SequenceGaps()
+        self.writer = BagWriter(self.config.output, chunk_size_bytes=self.config.chunk_size_bytes,
+                                compression=self.config.compression)
+        self.writer.open()
+        self.topics: dict[str, _Topic] = {}
+        for name, msgtype in self.config.topics:
+            self._subscribe(name, msgtype)
+        self._last_graph_poll = 0.0
+        self._last_status = time.monotonic()
+        self._last_status_count = 0
+        self.failed: str | None = None
+        self.get_logger().info(f'recording {len(self.topics)} topics into {self.writer.path} '
+                               f'(log time: {"sim" if self.clock.use_sim_time else "wall"} time of receipt)')
+        self._ready = False
+        self._check_ready()
+
+    def _check_ready(self) -> None:
+        """Write the ready file once every ready_topics topic has a matched publisher."""
+        if self._ready or any(self.topics[t].subscription.get_publisher_count() < 1
+                              for t in self.config.ready_topics):
+            return
+        self._ready = True
+        if self.config.ready_file:
+            Path(self.config.ready_file).write_text('\n'.join(self.topics) + '\n', encoding='utf-8')
+        self.get_logger().info('ready' + (f' ({", ".join(self.config.ready_topics)} matched)'
+                                          if self.config.ready_topics else ''))
+
+    def _unready(self) -> None:
+        if self.config.ready_file:
+            Path(self.config.ready_file).unlink(missing_ok=True)
+
+    def _subscribe(self, name: str, msgtype: str) -> None:
+        qos = self.qos
+        if name in LATCHED_TOPICS:
+            qos = QoSProfile(depth=self.config.qos_depth, reliability=ReliabilityPolicy.RELIABLE,
+                             history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        sub = self.create_subscription(message_class(msgtype), name, lambda _m: None, qos, raw=True)
+        self.topics[name] = _Topic(name, msgtype, sub)
+
+    def run(self) -> int:
+        """Record until a stop request; returns the process exit code."""
+        reader = None
+        try:
+            services = ServiceResponder(self)
+            while not self._stop:
+                services.poll()
+                if reader is None or reader.size != len(self.topics):
+                    reader = DirectReader(self, [topic.subscription for topic in self.topics.values()])
+                reader.wait(WAIT_TIMEOUT_S if self._ready else 0.01)
+                self._check_ready()
+                taken = self._record_round()
+                self._housekeeping()
+                if taken and self._ready:
+                    time.sleep(BATCH_PERIOD_S)
+            while self._record_round():   # drain what arrived before the stop request
+                pass
+        except BagError as exc:
+            self.failed = str(exc)
+            self.get_logger().error(f'recording stopped: {exc}')
+            self.writer.abort()
+            return EXIT_RUNTIME_FAILURE
+        finally:
+            self._unready()
+        self._finish()
+        return 0
+
+    def _take(self, topic: _Topic, out: list[Received], is_clock: bool) -> None:
+        handle = topic.subscription.handle
+        msg_type = topic.subscription.msg_type
+        for _ in range(TAKE_BATCH):
+            with handle:
+                taken = handle.take_message(msg_type, True)
+            if taken is None:
+                return
+            data, info = taken
+            out.append(Received(topic.name, data, info.get('received_timestamp') or time.time_ns(),
+                                info.get('source_timestamp') or 0,
+                                info.get('publication_sequence_number') or 0, is_clock))
+
+    def _record_round(self) -> int:
+        """Take what is waiting (clock last), write it in reception order; returns the count."""
+        batch: list[Received] = []
+        clock = self.topics.get('/clock')
+        for topic in self.topics.values():
+            if topic is not clock:
+                self._take(topic, batch, False)
+        if clock is not None:
+            self._take(clock, batch, True)
+        for name in {m.topic for m in batch}:   # gaps only mean loss with a single publisher
+            topic = self.topics[name]
+            if topic.single_publisher and topic.subscription.get_publisher_count() > 1:
+                topic.single_publisher = False   # for good: drop what interleaving made look lost
+                self.gaps.lost.pop(name, None)
+                self.gaps.before_first.pop(name, None)
+        for log_time_ns, message in self.clock.order(batch):
+            topic = self.topics[message.topic]
+            if topic.bag_id is None:
+                topic.bag_id = self._add_to_bag(topic)
+            self.gaps.see(topic.name, message.sequence, topic.single_publisher)
+            self.writer.write(topic.bag_id, log_time_ns, message.data, message.source_ns, message.sequence)
+        return len(batch)
+
+    def _add_to_bag(self, topic: _Topic) -> int:
+        """Register the topic in the bag at its first message, with its publishers' QoS."""
+        infos = self.get_publishers_info_by_topic(topic.name)
+        profiles = [offered_qos(i.qos_profile) for i in infos if i.topic_type == topic.msgtype]
+        return self.writer.add_topic(topic.name, message_type(topic.msgtype), profiles)
+
+    def _housekeeping(self) -> None:
+        now = time.monotonic()
+        if now - self._last_graph_poll >= GRAPH_POLL_S:
+            self._last_graph_poll = now
+            self._poll_graph()
+        if now - self._last_status >= STATUS_PERIOD_S:
+            count = self.writer.message_count
+            rate = (count - self._last_status_count) / (now - self._last_status)
+            self.get_logger().info(f'{count} messages recorded ({rate:.0f}/s), '
+                                   f'{self.gaps.total} lost (sequence gaps)')
+            self._last_status, self._last_status_count = now, count
+
+    def _poll_graph(self) -> None:
+        """Warn about topics published with another type; subscribe to new ones (discover)."""
+        for name, types in self.get_topic_names_and_types():
+            topic = self.topics.get(name)
+            if topic is not None:
+                if any(t != topic.msgtype for t in types):
+                    self.get_logger().warn(f'topic {name} is also published as {", ".join(types)}; '
+                                           f'recording {topic.msgtype} only', once=True)
+                continue
+            if not self.config.discover or name in IGNORED_TOPICS or len(types) != 1:
+                continue
+            try:
+                message_type(types[0])
+                self._subscribe(name, types[0])
+                self.get_logger().info(f'discovered {name} ({types[0]}), recording it')
+            except (BagError, RecorderError) as exc:
+                self.get_logger().error(f'not recording {name}: {exc}', once=True)
+
+    def _finish(self) -> None:
+        self.writer.set_custom_data('lost_messages', str(self.gaps.total))
+        late = self.gaps.before_first
+        self.writer.set_custom_data('missed_before_first', str(sum(late.values())))
+        self.writer.set_custom_data('recorder', 'skyhook_analysis recorder')
+        self.writer.close()
+        counts = ', '.join(f'{k} {v}' for k, v in self.writer.topic_counts().items())
+        self.get_logger().info(f'bag {self.writer.path} closed: {self.writer.message_count} messages '
+                               f'({counts}); {self.gaps.total} lost')
+        if late:
+            self.get_logger().warn('published before the first message recorded (the subscription was matched '
+                                   'late): ' + ', '.join(f'{topic} {n}' for topic, n in sorted(late.items())))
+
+
+def main(args=None) -> int:
+    return run_node(Recorder, args, startup_errors=(BagError, RecorderError),
+                    runtime_errors=(ParameterError, BagError, RecorderError), runtime_exit=EXIT_BAD_PARAMETER)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
