@@ -42,7 +42,7 @@ def start_synthetic_rig(*args: str) -> subprocess.Popen:
 
 
 def tool(executable: str, *args: str) -> subprocess.CompletedProcess:
-    """Run one of skyhook_analysis's command-line tools (as `ros2 run` would)."""
+    """Run one of skyhook_recording's command-line tools (as `ros2 run` would)."""
     from skyhook_bringup.node_processes import find_executable
-    return subprocess.run([str(find_executable('skyhook_analysis', executable)), *args], capture_output=True,
+    return subprocess.run([str(find_executable('skyhook_recording', executable)), *args], capture_output=True,
                           text=True, timeout=120)

@@ -29,6 +29,7 @@ from std_msgs.msg import String
 
 from skyhook_analysis.live.analyzer import AnalysisSettings, DelayMeter, DwellResult, LiveAnalyzer
 from skyhook_analysis.numerics.dde import PRECOMPILE_COMMAND
+from skyhook_analysis.parameters import ANALYSIS as PARAMETERS
 from skyhook_analysis.report.rig_configuration import (
     Predictions,
     RigConfiguration,
@@ -37,7 +38,6 @@ from skyhook_analysis.report.rig_configuration import (
 )
 from skyhook_analysis.report.rig_report import write_report
 from skyhook_common import topics
-from skyhook_common.errors import ParameterError, require_non_negative, require_positive
 from skyhook_common.messages import RejectCounter
 from skyhook_common.node_support import (
     ERROR,
@@ -45,8 +45,6 @@ from skyhook_common.node_support import (
     WARN,
     DiagnosticsPublisher,
     PeerWatch,
-    declare,
-    declare_dataclass,
     flush_publishers,
     run_node,
 )
@@ -61,7 +59,6 @@ from skyhook_common.ros import (
 )
 from skyhook_common.vehicle import QuarterCarParams
 
-CONFIGURATION_SOURCES = ('auto', 'nodes', 'topic')
 WATCHED_STATUS = ('skyhook_plant: plant', 'skyhook_controller: controller')
 # What the analysis reads, as the rig publishes it: topic -> (joint names, array fields, values per field).
 ROAD_PARAMETER_WAIT_S = 5.0   # the road's parameters are optional: wait this much longer for them, s
@@ -70,17 +67,6 @@ PRECOMPILE_WAIT_S = 300.0   # longest the report waits for the background compil
 SIGNAL_BODY, SIGNAL_STROKE, SIGNAL_TYRE = (topics.SIGNAL_NAMES.index(n) for n in
                                            ('body_acceleration', 'suspension_stroke', 'tyre_dynamic_force'))
 
-SETTINGS_DESCRIPTIONS = {
-    'freq_tolerance': 'largest relative period change within a dwell (> 0)',
-    'amplitude_tolerance': 'largest relative road amplitude change within a dwell (> 0)',
-    'harmonic_tolerance': 'largest rms residual of a road cycle\'s sine fit, relative to its amplitude (> 0)',
-    'min_cycles': 'whole road cycles a stationary segment needs to be measured (>= 2)',
-    'settle_tolerance': 'cycle-to-cycle relative change of the body amplitude that counts as steady (> 0)',
-    'settle_cycles': 'consecutive cycles below settle_tolerance for steady state (>= 1)',
-    'window_s': 'measured window at the end of each dwell, s (> 0; whole cycles)',
-}
-
-
 class AnalysisNode(Node):
     """Measures each dwell, compares it with the averaging prediction, publishes and reports."""
 
@@ -88,35 +74,16 @@ class AnalysisNode(Node):
         super().__init__('analysis')
         drop_time_source_subscription(self)
         self._stop = stop
-        d = lambda name, default, text: declare(self, name, default, text)  # noqa: E731
-        self.settings = AnalysisSettings(**declare_dataclass(self, AnalysisSettings, SETTINGS_DESCRIPTIONS))
-        self._node_names = {
-            'plant': d('plant_node', 'plant', 'node whose parameters describe the plant'),
-            'controller': d('controller_node', 'controller', 'node whose parameters describe the controller'),
-            'road': d('road_node', 'road', 'node whose parameters describe the road (optional)'),
-        }
-        self._source = d('configuration_source', 'auto',
-                         'auto | nodes | topic: where the rig\'s parameters come from (auto: the nodes, '
-                         f'else {topics.RIG_CONFIGURATION} from a replayed bag)')
-        if self._source not in CONFIGURATION_SOURCES:
-            raise ParameterError('configuration_source', self._source,
-                                 f'must be one of {", ".join(CONFIGURATION_SOURCES)}')
-        self._parameter_timeout_s = require_positive('parameter_timeout_s', d(
-            'parameter_timeout_s', 30.0, 'wait this long (wall) for the nodes\' parameters, s (> 0)'))
-        self._report_dir = d('report_dir', '', 'write report.md, CSV and PNG here when the run ends ("" = no report)')
-        self._offline_reference = d('offline_reference', True,
-                                    'report: also run the offline numerics (DDE) at the measured frequencies')
-        if not isinstance(self._offline_reference, bool):
-            raise ParameterError('offline_reference', self._offline_reference, 'must be true or false')
-        self._ride_period_s = require_positive('ride_period_s', d(
-            'ride_period_s', 1.0, f'sim time between {topics.ANALYSIS_RIDE} messages, s (> 0)'))
-        self._watch = PeerWatch(
-            require_non_negative('plant_gone_timeout_s', d(
-                'plant_gone_timeout_s', 2.0,
-                'finish (report, exit 0) once /plant/state has had no publisher this long after data, s (0 = never)')),
-            require_non_negative('plant_silent_timeout_s', d(
-                'plant_silent_timeout_s', 10.0,
-                'finish after data when no state came for this long, s (0 = never)')))
+        p = PARAMETERS.declare(self)
+        self.settings = AnalysisSettings(**{name: p[name] for name in AnalysisSettings.__dataclass_fields__
+                                            if name in p})
+        self._node_names = {'plant': p['plant_node'], 'controller': p['controller_node'], 'road': p['road_node']}
+        self._source = p['configuration_source']
+        self._parameter_timeout_s = p['parameter_timeout_s']
+        self._report_dir = p['report_dir']
+        self._offline_reference = p['offline_reference']
+        self._ride_period_s = p['ride_period_s']
+        self._watch = PeerWatch(p['plant_gone_timeout_s'], p['plant_silent_timeout_s'])
 
         self._state_sub = self.create_subscription(JointState, topics.PLANT_STATE, ignore, rig_qos(), raw=True)
         self._road_sub = self.create_subscription(JointState, topics.ROAD_PROFILE, ignore, rig_qos(), raw=True)

@@ -4,22 +4,19 @@ signals, diagnostics. (rclpy side; the rules themselves live in the plain module
 
 from __future__ import annotations
 
-import dataclasses
-import math
 import signal
 import sys
 import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor, ParameterEvent
+from rcl_interfaces.msg import ParameterEvent
 from rclpy.duration import Duration
 from rclpy.qos import qos_profile_parameter_events
 from rclpy.signals import SignalHandlerOptions
 
 from skyhook_common.errors import ParameterError
 from skyhook_common.topics import DIAGNOSTICS
-from skyhook_common.vehicle import QuarterCarParams
 
 EXIT_BAD_PARAMETER = 2
 EXIT_RUNTIME_FAILURE = 3
@@ -69,56 +66,6 @@ class ParameterAnnouncer:
         event.changed_parameters = [parameter.to_parameter_msg()
                                     for _, parameter in sorted(node.get_parameters_by_prefix('').items())]
         self.publisher.publish(event)
-
-
-def declare(node, name: str, default, description: str):
-    """Declare a ROS parameter with a description and return its value.
-
-    Typing is dynamic so `-p freq_hz:=2` (an integer) is accepted for a float parameter;
-    the parameter objects validate and convert the values.
-    """
-    descriptor = ParameterDescriptor(description=description, dynamic_typing=True)
-    return node.declare_parameter(name, default, descriptor).value
-
-
-VEHICLE_DESCRIPTIONS = {
-    'm1': 'wheel (unsprung) mass, kg (> 0)',
-    'm2': 'quarter body (sprung) mass, kg (> 0)',
-    'k1': 'tyre stiffness, N/m (> 0)',
-    'k2': 'suspension spring stiffness, N/m (> 0)',
-    'zeta1': 'tyre damping ratio, c1 = 2 zeta1 m1 w1 (>= 0)',
-    'zeta_min': 'soft damper setting as a damping ratio, c_min = 2 zeta_min m2 w2 (0 <= zeta_min <= zeta_max)',
-    'zeta_max': 'hard damper setting as a damping ratio, c_max = 2 zeta_max m2 w2 (>= zeta_min)',
-}
-
-
-def declare_vehicle(node) -> QuarterCarParams:
-    """Declare the vehicle parameters (paper defaults) and build the validated object."""
-    defaults = QuarterCarParams()
-    values = {name: declare(node, name, float(getattr(defaults, name)), VEHICLE_DESCRIPTIONS[name])
-              for name in QuarterCarParams.field_names()}
-    return QuarterCarParams(**values)
-
-
-def declare_dataclass(node, cls, descriptions: dict, prefix: str = ''):
-    """Declare one ROS parameter per init field of a parameter dataclass and build it.
-
-    Infinite float defaults are declared as 0.0 meaning 'none' and mapped back.
-    """
-    kwargs = {}
-    for f in dataclasses.fields(cls):
-        if not f.init:
-            continue
-        default = f.default
-        if isinstance(default, tuple):
-            default = [float(v) for v in default]
-        if isinstance(default, float) and math.isinf(default):
-            value = declare(node, prefix + f.name, 0.0, descriptions.get(f.name, '') + ' (0 = no end)')
-            value = math.inf if value == 0.0 else value
-        else:
-            value = declare(node, prefix + f.name, default, descriptions.get(f.name, ''))
-        kwargs[f.name] = tuple(value) if isinstance(default, list) else value
-    return kwargs
 
 
 class PeerWatch:

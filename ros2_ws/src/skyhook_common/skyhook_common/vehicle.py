@@ -13,6 +13,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from skyhook_common.errors import ParameterError, require_non_negative, require_positive
+from skyhook_common.parameters import Parameter
 
 GRAVITY_MPS2 = 9.80665
 
@@ -94,3 +95,21 @@ class QuarterCarParams:
         w_squared = np.sort(np.linalg.eigvalsh(scaled))
         body, wheel = np.sqrt(w_squared) / (2.0 * math.pi)
         return float(body), float(wheel)
+
+
+#: The vehicle's ROS parameters (paper defaults), declared by every node that needs the car.
+VEHICLE_PARAMETERS = (
+    Parameter('m1', 36.0, 'wheel (unsprung) mass', 'kg', minimum=0.0, exclusive_minimum=True),
+    Parameter('m2', 240.0, 'quarter body (sprung) mass', 'kg', minimum=0.0, exclusive_minimum=True),
+    Parameter('k1', 160_000.0, 'tyre stiffness', 'N/m', minimum=0.0, exclusive_minimum=True),
+    Parameter('k2', 16_000.0, 'suspension spring stiffness', 'N/m', minimum=0.0, exclusive_minimum=True),
+    Parameter('zeta1', 0.03, 'tyre damping ratio, c1 = 2 zeta1 m1 w1', minimum=0.0),
+    Parameter('zeta_min', 0.001, 'soft damper setting as a damping ratio, c_min = 2 zeta_min m2 w2', minimum=0.0,
+              checked_by='<= zeta_max'),
+    Parameter('zeta_max', 0.15, 'hard damper setting as a damping ratio, c_max = 2 zeta_max m2 w2', minimum=0.0),
+)
+
+
+def vehicle_from(values: dict) -> QuarterCarParams:
+    """The vehicle of a node's checked parameter values (see VEHICLE_PARAMETERS)."""
+    return QuarterCarParams(**{name: values[name] for name in QuarterCarParams.field_names()})

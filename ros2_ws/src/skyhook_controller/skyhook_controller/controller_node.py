@@ -25,7 +25,6 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from skyhook_common import topics
-from skyhook_common.errors import ParameterError, require_non_negative, require_positive
 from skyhook_common.messages import RejectCounter, joint_state_problem
 from skyhook_common.node_support import (
     OK,
@@ -33,8 +32,6 @@ from skyhook_common.node_support import (
     DiagnosticsPublisher,
     ParameterAnnouncer,
     PeerWatch,
-    declare,
-    declare_vehicle,
     run_node,
 )
 from skyhook_common.ros import (
@@ -45,9 +42,12 @@ from skyhook_common.ros import (
     rig_qos,
     topic_wire,
 )
+from skyhook_common.vehicle import vehicle_from
 from skyhook_controller.controller_core import ControllerCore
 from skyhook_controller.delay_queue import DelayConfig, StampOrderError
 from skyhook_controller.laws import law_class
+from skyhook_controller.parameters import CONTROLLER as PARAMETERS
+from skyhook_controller.parameters import law_parameters
 
 POLL_S = 0.05  # longest blocking wait, so a stop signal is seen promptly
 AGE_SAMPLE_MASK = 63  # measure the age of every 64th answered state (one /clock take each)
@@ -66,38 +66,18 @@ class ControllerNode(Node):
         super().__init__('controller')
         drop_time_source_subscription(self)
         self._stop = stop
-        self.vehicle = declare_vehicle(self)
-        law_name = declare(self, 'law', 'skyhook_on_off', 'control law: a registered name, an entry point of '
-                           'skyhook_controller.laws, or module:Class')
-        if not isinstance(law_name, str):
-            raise ParameterError('law', law_name, 'must be a string naming a law')
-        cls = law_class(law_name)
-        self.law = cls(self.vehicle, **{name: declare(self, name, default, f'{law_name} law parameter')
-                                        for name, default in cls.parameters.items()})
-        self.delay = DelayConfig(
-            tau_s=declare(self, 'tau_s', 0.01, 'transport delay, s (>= 0; rounded to whole control periods)'),
-            period_s=declare(self, 'period_s', 0.001, 'control period h, s (> 0, whole ns)'),
-            applies_to=declare(self, 'delay_applies_to', 'relative_velocity', 'relative_velocity | command'),
-            initial_command=declare(self, 'initial_command', 'c_min',
-                                    'sent until the delay queue has filled: c_min | c_max | zero'),
-            jitter_s=declare(self, 'delay_jitter_s', 0.0, 'robustness tests: extra random delay up to this, s'),
-            drop_probability=declare(self, 'delay_drop_probability', 0.0,
-                                     'robustness tests: probability an entry is lost, [0, 1)'),
-            seed=declare(self, 'delay_seed', 0, 'seed of the jitter and drop draws'),
-        )
-        self.restart_jump_ns = round(require_positive('restart_jump_back_s', declare(
-            self, 'restart_jump_back_s', 1.0,
-            'a state stamped more than this before the previous one starts a new run, s (> 0)')) * 1e9)
-        self.min_command_subscribers = int(require_non_negative('min_command_subscribers', declare(
-            self, 'min_command_subscribers', 1,
-            f'readers of {topics.DAMPER_COMMAND} to be matched before the first command of a run (the plant, '
-            f'and the recorder and analysis when they run; >= 0)')))
-        self.command_match_timeout_s = require_positive('command_match_timeout_s', declare(
-            self, 'command_match_timeout_s', 10.0,
-            'wall time to wait for min_command_subscribers before sending anyway, s (> 0)'))
+        p = PARAMETERS.declare(self)
+        self.vehicle = vehicle_from(p)
+        cls = law_class(p['law'])
+        self.law = cls(self.vehicle, **law_parameters(p['law'], cls).declare(self))
+        self.delay = DelayConfig(tau_s=p['tau_s'], period_s=p['period_s'], applies_to=p['delay_applies_to'],
+                                 initial_command=p['initial_command'], jitter_s=p['delay_jitter_s'],
+                                 drop_probability=p['delay_drop_probability'], seed=p['delay_seed'])
+        self.restart_jump_ns = round(p['restart_jump_back_s'] * 1e9)
+        self.min_command_subscribers = p['min_command_subscribers']
+        self.command_match_timeout_s = p['command_match_timeout_s']
         self.first_command_of_run = True
-        diagnostics_period_s = require_positive('diagnostics_period_s', declare(
-            self, 'diagnostics_period_s', 1.0, 'wall time between /diagnostics messages, s (> 0)'))
+        diagnostics_period_s = p['diagnostics_period_s']
         self.core = ControllerCore(self.law, self.vehicle, self.delay)
         if self.delay.rounding_warning:
             self.get_logger().warning(self.delay.rounding_warning)
@@ -107,22 +87,12 @@ class ControllerNode(Node):
         self.diagnostics_pub = DiagnosticsPublisher(self, 'skyhook_controller: controller', diagnostics_period_s)
         self.service_responder = ServiceResponder(self)
         self.parameter_announcer = ParameterAnnouncer(self)
-        measure_age = declare(self, 'measure_state_age', False,
-                              'subscribe /clock and report the age of the answered states (realtime plant mode)')
-        if not isinstance(measure_age, bool):
-            raise ParameterError('measure_state_age', measure_age, 'must be true or false')
+        measure_age = p['measure_state_age']
         self.clock_sub = (self.create_subscription(Clock, topics.CLOCK, ignore,
                                                    QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
                           if measure_age else None)
         self.reader = DirectReader(self, [self.state_sub])
-        self.plant_watch = PeerWatch(
-            require_non_negative('plant_gone_timeout_s', declare(
-                self, 'plant_gone_timeout_s', 2.0,
-                'exit (code 0) once /plant/state has had no publisher for this long after a run, s (0 = never)')),
-            require_non_negative('plant_silent_timeout_s', declare(
-                self, 'plant_silent_timeout_s', 10.0,
-                'exit (code 0) after a run when no state came for this long, s: a killed plant stays '
-                'discovered until its DDS lease expires (0 = never)')))
+        self.plant_watch = PeerWatch(p['plant_gone_timeout_s'], p['plant_silent_timeout_s'])
 
         self.state_wire = topic_wire(topics.PLANT_STATE)
         self.command_wire = topic_wire(topics.DAMPER_COMMAND)

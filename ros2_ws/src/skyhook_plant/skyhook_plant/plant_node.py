@@ -8,7 +8,6 @@ and steps the core. docs/nodes/plant_node.md lists every parameter and topic.
 from __future__ import annotations
 
 import json
-import math
 import time
 
 from rclpy.node import Node
@@ -16,7 +15,7 @@ from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from skyhook_common.errors import ParameterError, require_non_negative, require_positive
+from skyhook_common.errors import ParameterError
 from skyhook_common.messages import RejectCounter
 from skyhook_common.node_support import (
     ERROR,
@@ -25,19 +24,17 @@ from skyhook_common.node_support import (
     WARN,
     DiagnosticsPublisher,
     ParameterAnnouncer,
-    declare,
-    declare_vehicle,
     flush_publishers,
     run_node,
 )
 from skyhook_common.ros import DirectReader, ServiceResponder, decode_joint_state, ignore, rig_qos, topic_wire
 from skyhook_common.topics import CLOCK, DAMPER_COMMAND, PLANT_SIGNALS, PLANT_STATE, ROAD_PROFILE
+from skyhook_common.vehicle import vehicle_from
 from skyhook_common.wire import ClockWire
+from skyhook_plant.parameters import PLANT as PARAMETERS
 from skyhook_plant.plant_core import PlantConfig, PlantCore, RoadSampleBuffer
 from skyhook_plant.timing import LatenessHistogram
 
-MODES = ('lockstep', 'realtime')
-ON_COMMAND_TIMEOUT = ('fallback', 'stop')
 POLL_S = 0.05  # longest blocking wait, so a stop signal is seen promptly
 
 
@@ -49,64 +46,30 @@ class PlantNode(Node):
         self._stop = stop
         if self.get_parameter('use_sim_time').value:
             raise ParameterError('use_sim_time', True, 'must be false for the plant: it publishes /clock')
-        vehicle = declare_vehicle(self)
-        config = PlantConfig(
-            period_s=declare(self, 'period_s', 0.001, 'control period h, s (> 0, whole ns)'),
-            substeps=declare(self, 'substeps', 2, 'RK4 sub-steps per control period (>= 1)'),
-            damper_mode=declare(self, 'damper_mode', 'force',
-                                'force | semi_active | passive (no controller, fixed passive_zeta)'),
-            passive_zeta=declare(self, 'passive_zeta', 0.15, "damping ratio of the fixed damper in 'passive' mode"),
-            fallback_zeta=declare(self, 'fallback_zeta', 0.15, 'fail-safe damping ratio when commands stop'),
-        )
-        self._mode = declare(self, 'mode', 'lockstep', 'lockstep | realtime')
-        if self._mode not in MODES:
-            raise ParameterError('mode', self._mode, f'must be one of {", ".join(MODES)}')
-        self._rate_factor = require_positive('rate_factor', declare(
-            self, 'rate_factor', 1.0, 'realtime only: sim seconds per wall second (> 0)'))
-        self._duration_s = require_non_negative('duration_s', declare(
-            self, 'duration_s', 0.0, 'sim time to run, s (0 = until the road ends)'))
-        self._clock_every_n = int(declare(self, 'clock_every_n', 1, 'publish /clock every n-th step (>= 1)'))
-        if self._clock_every_n < 1:
-            raise ParameterError('clock_every_n', self._clock_every_n, 'must be >= 1')
-        self._publish_signals = bool(declare(self, 'publish_signals', True, 'publish /plant/signals every step'))
-        self._command_timeout_s = require_positive('command_timeout_s', declare(
-            self, 'command_timeout_s', 1.0, 'wall time to wait for a command before falling back, s (> 0)'))
-        self._command_resend_s = require_non_negative('command_resend_s', declare(
-            self, 'command_resend_s', 0.5,
-            'lockstep: re-send the first state after this wall time without an answer, s (0 = never); '
-            'a controller\'s command writer can match this plant after the plant matched it'))
-        self._on_command_timeout = declare(self, 'on_command_timeout', 'fallback',
-                                           'fallback (carry on with fallback_zeta) | stop (exit with code 3)')
-        if self._on_command_timeout not in ON_COMMAND_TIMEOUT:
-            raise ParameterError('on_command_timeout', self._on_command_timeout,
-                                 f'must be one of {", ".join(ON_COMMAND_TIMEOUT)}')
-        self._road_timeout_s = require_positive('road_timeout_s', declare(
-            self, 'road_timeout_s', 10.0,
-            'wall time to wait for road samples, s (> 0; longer than a road node\'s 5 s exit flush)'))
-        self._startup_timeout_s = require_positive('startup_timeout_s', declare(
-            self, 'startup_timeout_s', 30.0, 'wall time to wait for road, controller and subscribers, s'))
-        self._min_state_subscribers = int(declare(
-            self, 'min_state_subscribers', -1,
-            'subscribers of /plant/state to wait for before step 0 (-1: 1 with a controller, 0 passive)'))
+        p = PARAMETERS.declare(self)
+        vehicle = vehicle_from(p)
+        config = PlantConfig(period_s=p['period_s'], substeps=p['substeps'], damper_mode=p['damper_mode'],
+                             passive_zeta=p['passive_zeta'], fallback_zeta=p['fallback_zeta'])
+        self._mode = p['mode']
+        self._rate_factor = p['rate_factor']
+        self._duration_s = p['duration_s']
+        self._clock_every_n = p['clock_every_n']
+        self._publish_signals = p['publish_signals']
+        self._command_timeout_s = p['command_timeout_s']
+        self._command_resend_s = p['command_resend_s']
+        self._on_command_timeout = p['on_command_timeout']
+        self._road_timeout_s = p['road_timeout_s']
+        self._startup_timeout_s = p['startup_timeout_s']
+        self._min_state_subscribers = p['min_state_subscribers']
         if self._min_state_subscribers < 0:
             self._min_state_subscribers = 0 if config.damper_mode == 'passive' else 1
-        self._min_clock_subscribers = int(require_non_negative('min_clock_subscribers', declare(
-            self, 'min_clock_subscribers', 0,
-            f'subscribers of {CLOCK} to wait for before step 0 (each reader is matched on its own: '
-            f'one that also reads {PLANT_STATE} may still miss the first clocks)')))
-        self._min_signals_subscribers = int(require_non_negative('min_signals_subscribers', declare(
-            self, 'min_signals_subscribers', 0,
-            f'subscribers of {PLANT_SIGNALS} to wait for before step 0 (ignored with publish_signals false)')))
-        self._realtime_wait_fraction = float(declare(
-            self, 'realtime_command_wait', 0.5,
-            'realtime only: fraction of the period to wait for the command answering the state, [0, 1)'))
-        if not 0.0 <= self._realtime_wait_fraction < 1.0:
-            raise ParameterError('realtime_command_wait', self._realtime_wait_fraction, 'must be in [0, 1)')
-        initial = list(declare(self, 'initial_state', [0.0, 0.0, 0.0, 0.0],
-                               'initial [x1 m, x1\' m/s, x2 m, x2\' m/s]'))
-        if len(initial) != 4 or not all(math.isfinite(v) for v in initial):
+        self._min_clock_subscribers = p['min_clock_subscribers']
+        self._min_signals_subscribers = p['min_signals_subscribers']
+        self._realtime_wait_fraction = p['realtime_command_wait']
+        initial = list(p['initial_state'])
+        if len(initial) != 4:
             raise ParameterError('initial_state', initial, 'must be 4 finite numbers [x1, v1, x2, v2]')
-        self._summary_file = declare(self, 'summary_file', '', 'write a JSON run summary here at exit ("" = none)')
+        self._summary_file = p['summary_file']
 
         self._core = PlantCore(vehicle, config, initial)
         self._road = RoadSampleBuffer()

@@ -16,14 +16,12 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from skyhook_common.errors import ParameterError, require_non_negative, require_positive
+from skyhook_common.errors import ParameterError
 from skyhook_common.node_support import (
     EXIT_RUNTIME_FAILURE,
     OK,
     DiagnosticsPublisher,
     PeerWatch,
-    declare,
-    declare_dataclass,
     flush_publishers,
     run_node,
 )
@@ -37,26 +35,11 @@ from skyhook_common.ros import (
 )
 from skyhook_common.stamps import NS_PER_S, stamp_to_ns
 from skyhook_common.topics import CLOCK, ROAD_PROFILE
-from skyhook_plant.road import PROFILE_KINDS, make_profile
+from skyhook_plant.parameters import ROAD as PARAMETERS
+from skyhook_plant.road import make_profile
 
 CHUNK = 1000  # samples computed per numpy call
 CLOCK_POLL_S = 0.002  # wall time between looks at /clock: far inside the preview window at any rig speed
-
-PROFILE_DESCRIPTIONS = {
-    'amplitude_m': 'road amplitude b, m (> 0)',
-    'freq_hz': 'excitation frequency, Hz (> 0)',
-    'duration_s': 'length of the road, s',
-    'freqs_hz': 'stepped sine: the frequencies, Hz (each > 0)',
-    'dwell_s': 'stepped sine: dwell per frequency, s (one value or one per frequency)',
-    'f0_hz': 'chirp: start frequency, Hz', 'f1_hz': 'chirp: end frequency, Hz',
-    'sweep_s': 'chirp: sweep time, s', 'method': 'chirp: linear | log',
-    'road_class': 'ISO 8608 class A..H', 'speed_mps': 'vehicle speed, m/s', 'seed': 'random phase seed',
-    'n_min_cycles_per_m': 'ISO 8608: lowest spatial frequency, cycles/m',
-    'n_max_cycles_per_m': 'ISO 8608: highest spatial frequency, cycles/m',
-    'n_waves': 'ISO 8608: number of cosines',
-    'height_m': 'bump height, m', 'length_m': 'bump length, m', 'start_s': 'bump: time the wheel reaches it, s',
-}
-
 
 class RoadNode(Node):
     """Publishes the configured road profile ahead of the sim clock."""
@@ -65,29 +48,22 @@ class RoadNode(Node):
         super().__init__('road')
         drop_time_source_subscription(self)
         self._stop = stop
-        kind = declare(self, 'profile', 'harmonic', f'road profile: {" | ".join(PROFILE_KINDS)}')
-        per_kind = {name: declare_dataclass(self, cls, PROFILE_DESCRIPTIONS, prefix=f'{name}.')
-                    for name, cls in PROFILE_KINDS.items()}
-        if kind not in PROFILE_KINDS:
-            raise ParameterError('profile', kind, f'must be one of {", ".join(PROFILE_KINDS)}')
+        p = PARAMETERS.declare(self)
+        kind = p['profile']
+        prefix = f'{kind}.'
         try:
-            self._profile = make_profile(kind, **per_kind[kind])
+            self._profile = make_profile(kind, **{name[len(prefix):]: value for name, value in p.items()
+                                                 if name.startswith(prefix)})
         except ParameterError as err:
-            raise ParameterError(f'{kind}.{err.name}', err.value, err.allowed) from None
-        period_s = require_positive('sample_period_s', declare(
-            self, 'sample_period_s', 0.001, 'road sample spacing, s (> 0, whole ns)'))
+            raise ParameterError(f'{prefix}{err.name}', err.value, err.allowed) from None
+        period_s = p['sample_period_s']
         self._period_ns = round(period_s * NS_PER_S)
         if abs(period_s * NS_PER_S - self._period_ns) > 1e-6:
             raise ParameterError('sample_period_s', period_s, 'must be a whole number of nanoseconds')
-        self._preview_ns = round(require_positive('preview_s', declare(
-            self, 'preview_s', 0.5, 'how far ahead of /clock to publish, s (> 0)')) * NS_PER_S)
-        self._min_subscribers = int(declare(self, 'min_subscribers', 1,
-                                            f'subscribers of {ROAD_PROFILE} to wait for before publishing'))
-        self._startup_timeout_s = require_positive('startup_timeout_s', declare(
-            self, 'startup_timeout_s', 30.0, 'wall time to wait for subscribers, s'))
-        self._clock_watch = PeerWatch(2.0, require_non_negative('clock_silent_timeout_s', declare(
-            self, 'clock_silent_timeout_s', 10.0,
-            'exit (code 0) when /clock has not advanced for this long during a run, s (0 = never)')))
+        self._preview_ns = round(p['preview_s'] * NS_PER_S)
+        self._min_subscribers = p['min_subscribers']
+        self._startup_timeout_s = p['startup_timeout_s']
+        self._clock_watch = PeerWatch(2.0, p['clock_silent_timeout_s'])
         duration_s = self._profile.duration_s
         self._last_index = math.floor(duration_s * NS_PER_S / self._period_ns) if math.isfinite(duration_s) else None
 

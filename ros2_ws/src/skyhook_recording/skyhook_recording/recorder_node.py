@@ -23,9 +23,8 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from skyhook_common.errors import ParameterError
-from skyhook_common.node_support import EXIT_BAD_PARAMETER, EXIT_RUNTIME_FAILURE, declare, run_node
+from skyhook_common.node_support import EXIT_BAD_PARAMETER, EXIT_RUNTIME_FAILURE, run_node
 from skyhook_common.ros import DirectReader, ServiceResponder, drop_time_source_subscription
-from skyhook_common.topics import RIG_QOS_DEPTH
 from skyhook_recording import BagError, BagWriter, OfferedQos, message_type
 from skyhook_recording.config import (
     IGNORED_TOPICS,
@@ -35,6 +34,7 @@ from skyhook_recording.config import (
     RecorderConfig,
     SequenceGaps,
 )
+from skyhook_recording.parameters import RECORDER as PARAMETERS
 
 TAKE_BATCH = 2000          # messages taken from one subscription per round (bounds memory)
 WAIT_TIMEOUT_S = 0.1       # how often the loop checks for a stop request
@@ -88,20 +88,11 @@ class Recorder(Node):
         super().__init__('recorder')
         drop_time_source_subscription(self)
         self._stop = stop
-        output = declare(self, 'output', '', 'bag directory to create (must not exist)')
-        specs = [s for s in declare(self, 'topics', [''], 'topics to record: "/name" (rig topics) or '
-                                    '"/name=pkg/msg/Type"; empty: every rig topic') if s]
+        p = PARAMETERS.declare(self)
         self.config = RecorderConfig.from_specs(
-            output, specs,
-            chunk_size_bytes=declare(self, 'chunk_size_bytes', 256 * 1024,
-                                     'MCAP chunk size, bytes (>= 1024); at most this is lost on SIGKILL'),
-            compression=declare(self, 'compression', 'zstd', 'chunk compression: zstd | lz4 | none'),
-            qos_depth=declare(self, 'qos_depth', RIG_QOS_DEPTH, 'keep-last depth of the reliable subscriptions '
-                              '(>= 1; default the rig QoS depth)'),
-            discover=bool(declare(self, 'discover', False, 'also record every other topic on the graph')),
-            ready_file=declare(self, 'ready_file', '', 'file written once the subscriptions exist'),
-            ready_topics=tuple(t for t in declare(self, 'ready_topics', [''], 'topics whose publishers must be '
-                                                  'matched before the ready file is written') if t))
+            p['output'], [s for s in p['topics'] if s], chunk_size_bytes=p['chunk_size_bytes'],
+            compression=p['compression'], qos_depth=p['qos_depth'], discover=p['discover'],
+            ready_file=p['ready_file'], ready_topics=tuple(t for t in p['ready_topics'] if t))
         if self.config.ready_file:   # a stale file from an earlier run must not announce this one
             Path(self.config.ready_file).unlink(missing_ok=True)
         self.qos = QoSProfile(depth=self.config.qos_depth, reliability=ReliabilityPolicy.RELIABLE,

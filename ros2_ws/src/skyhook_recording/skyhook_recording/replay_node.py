@@ -27,12 +27,12 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 
 from skyhook_common import topics as rig
-from skyhook_common.errors import ParameterError
-from skyhook_common.node_support import PeerWatch, declare, flush_publishers, run_node
+from skyhook_common.node_support import PeerWatch, flush_publishers, run_node
 from skyhook_common.ros import DirectReader, ServiceResponder
 from skyhook_common.stamps import NS_PER_S
 from skyhook_recording import BagError, BagReader, leading_time_ns
 from skyhook_recording.config import CLOCK_GONE_TIMEOUT_S, RIG_TOPIC_TYPES, ReplayConfig, parse_remap
+from skyhook_recording.parameters import REPLAY as PARAMETERS
 from skyhook_recording.recorder_node import message_class
 
 POLL_S = 0.05
@@ -55,32 +55,16 @@ class Replay(Node):
     def __init__(self, stop):
         super().__init__('replay')
         self._stop = stop
-        d = lambda name, default, text: declare(self, name, default, text)  # noqa: E731
+        p = PARAMETERS.declare(self)
         self.config = ReplayConfig(
-            bag=d('bag', '', 'bag directory or .mcap file to play'),
-            topics=tuple(t for t in d('topics', [''], 'topics to play; empty: all but /clock') if t),
-            remap=tuple(parse_remap([r for r in d('remap', [''], '"/from=/to" (or "/from:=/to") entries')
-                                     if r]).items()),
-            rate=float(d('rate', 1.0, 'speed factor (> 0), 0: as fast as the consumers allow')),
-            start_offset_s=float(d('start_offset_s', 0.0, 'skip this much of the bag, s (>= 0)')),
-            stop_offset_s=float(d('stop_offset_s', -1.0, 'stop at this offset from the start, s (< 0: end)')),
-            publish_clock=bool(d('publish_clock', True, 'publish /clock from the bag; false: follow /clock')),
-            preview_s=float(d('preview_s', 0.5, 'follow mode: publish this far ahead of the followed clock, s')),
-            clock_period_s=float(d('clock_period_s', 0.0, 'least sim time between /clock messages, s')),
-            lockstep_topic=d('lockstep_topic', '', 'played topic whose messages are each answered'),
-            lockstep_reply_topic=d('lockstep_reply_topic', '', 'topic of the answers (same header.stamp)'),
-            reply_timeout_s=float(d('reply_timeout_s', 5.0, 'wait for an answer at most this long, s (> 0)')),
-            wait_for_subscribers_s=float(d('wait_for_subscribers_s', 5.0,
-                                           'wait this long for subscribers before playing, s')),
-            min_subscribers=int(d('min_subscribers', 1, 'subscribers each played topic must have first')),
-            clock_silent_timeout_s=float(d('clock_silent_timeout_s', 10.0,
-                                           'follow mode: stop when the followed /clock has not advanced for '
-                                           'this long after it started, s (0 = never)')))
-        p = lambda name: self.get_parameter(name).value  # noqa: E731
-        d('qos_depth', rig.RIG_QOS_DEPTH, 'keep-last depth of the reliable publishers (>= 1)')
-        depth = int(p('qos_depth'))
-        if depth < 1:
-            raise ParameterError('qos_depth', depth, '>= 1')
+            bag=p['bag'], topics=tuple(t for t in p['topics'] if t),
+            remap=tuple(parse_remap([r for r in p['remap'] if r]).items()),
+            rate=p['rate'], start_offset_s=p['start_offset_s'], stop_offset_s=p['stop_offset_s'],
+            publish_clock=p['publish_clock'], preview_s=p['preview_s'], clock_period_s=p['clock_period_s'],
+            lockstep_topic=p['lockstep_topic'], lockstep_reply_topic=p['lockstep_reply_topic'],
+            reply_timeout_s=p['reply_timeout_s'], wait_for_subscribers_s=p['wait_for_subscribers_s'],
+            min_subscribers=p['min_subscribers'], clock_silent_timeout_s=p['clock_silent_timeout_s'])
+        depth = p['qos_depth']
         self.qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
                               history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
         self.reader = BagReader(self.config.bag)

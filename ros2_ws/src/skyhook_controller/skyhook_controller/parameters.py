@@ -1,0 +1,51 @@
+"""The controller node's parameters (declared, checked and documented from here).
+
+A law's own parameters come from the law class (`Law.parameters`): the node declares
+them after `law` names the class.
+"""
+
+from __future__ import annotations
+
+from skyhook_common.parameters import Parameter, ParameterSpec
+from skyhook_common.topics import CLOCK, DAMPER_COMMAND, PLANT_STATE
+from skyhook_common.vehicle import VEHICLE_PARAMETERS
+
+from .delay_queue import DELAY_APPLIES_TO, INITIAL_COMMANDS
+from .laws import Law
+
+POSITIVE = {'minimum': 0.0, 'exclusive_minimum': True}
+NON_NEGATIVE = {'minimum': 0.0}
+
+CONTROLLER = ParameterSpec('controller', [
+    *VEHICLE_PARAMETERS,
+    Parameter('law', 'skyhook_on_off', 'control law: a registered name, an entry point of skyhook_controller.laws, '
+              'or module:Class', checked_by='a known law'),
+    Parameter('tau_s', 0.01, 'transport delay (rounded to whole control periods)', 's', **NON_NEGATIVE),
+    Parameter('period_s', 0.001, 'control period h', 's', **POSITIVE, checked_by='whole ns'),
+    Parameter('delay_applies_to', 'relative_velocity', 'relative_velocity: the paper\'s model, switching on the '
+              'current state; command: the whole command is delayed', choices=DELAY_APPLIES_TO),
+    Parameter('initial_command', 'c_min', 'sent until the delay queue has filled', choices=INITIAL_COMMANDS),
+    Parameter('delay_jitter_s', 0.0, 'robustness tests: extra random delay up to this', 's', **NON_NEGATIVE),
+    Parameter('delay_drop_probability', 0.0, 'robustness tests: probability an entry is lost', minimum=0.0,
+              maximum=1.0, exclusive_maximum=True),
+    Parameter('delay_seed', 0, 'seed of the jitter and drop draws'),
+    Parameter('restart_jump_back_s', 1.0, 'a state stamped more than this before the previous one starts a new run',
+              's', **POSITIVE),
+    Parameter('min_command_subscribers', 1, f'readers of {DAMPER_COMMAND} to be matched before the first command '
+              'of a run (the plant, and the recorder and analysis when they run)', minimum=0),
+    Parameter('command_match_timeout_s', 10.0, 'wall time to wait for min_command_subscribers before sending anyway',
+              's', **POSITIVE),
+    Parameter('diagnostics_period_s', 1.0, 'wall time between /diagnostics messages', 's', **POSITIVE),
+    Parameter('measure_state_age', False, f'subscribe {CLOCK} and report the age of the answered states (realtime '
+              'plant mode)'),
+    Parameter('plant_gone_timeout_s', 2.0, f'exit (code 0) once {PLANT_STATE} has had no publisher for this long '
+              'after a run (0 = never)', 's', **NON_NEGATIVE),
+    Parameter('plant_silent_timeout_s', 10.0, 'exit (code 0) after a run when no state came for this long: a killed '
+              'plant stays discovered until its DDS lease expires (0 = never)', 's', **NON_NEGATIVE),
+])
+
+
+def law_parameters(law_name: str, cls: type[Law]) -> ParameterSpec:
+    """The parameters of one law (declared by the node once `law` is known)."""
+    return ParameterSpec('controller', [Parameter(name, default, f'{law_name} law parameter')
+                                        for name, default in cls.parameters.items()])

@@ -1,0 +1,109 @@
+"""The rig plan: one merged ROS parameter file, the road's length, the node list and reader counts."""
+
+import math
+
+import pytest
+import yaml
+
+from skyhook_bringup.rig_plan import (
+    LaunchError,
+    delay_model_overrides,
+    load_parameters,
+    plan_rig,
+    reader_counts,
+    road_duration_s,
+    write_parameters,
+)
+
+PARAMS = """
+/**:
+  ros__parameters:
+    m1: 36.0
+    period_s: 0.001
+road:
+  ros__parameters:
+    profile: stepped_sine
+    stepped_sine:
+      freqs_hz: [1.0, 2.0]
+      dwell_s: [5.0]
+plant:
+  ros__parameters:
+    m1: 40.0
+    damper_mode: passive
+"""
+
+
+def test_shared_section_is_merged_and_node_sections_win(tmp_path):
+    path = tmp_path / 'p.yaml'
+    path.write_text(PARAMS)
+    params = load_parameters(path)
+    assert params['road']['stepped_sine.freqs_hz'] == [1.0, 2.0]
+    assert params['road']['m1'] == 36.0 and params['plant']['m1'] == 40.0
+    assert params['**'] == {'m1': 36.0, 'period_s': 0.001}
+
+
+def test_written_file_round_trips_with_nested_sections(tmp_path):
+    source = tmp_path / 'p.yaml'
+    source.write_text(PARAMS)
+    params = load_parameters(source)
+    params['road']['stepped_sine.dwell_s'] = (7.0,)
+    out = write_parameters(tmp_path / 'out.yaml', {'road': params['road'], 'plant': params['plant']})
+    document = yaml.safe_load(out.read_text())
+    assert document['road']['ros__parameters']['stepped_sine'] == {'dwell_s': [7.0], 'freqs_hz': [1.0, 2.0]}
+    again = load_parameters(out)
+    assert again['road'] == {**params['road'], 'stepped_sine.dwell_s': [7.0]}
+
+
+def test_road_duration_comes_from_the_profile():
+    assert road_duration_s({'profile': 'stepped_sine', 'stepped_sine.freqs_hz': [1.0, 2.0],
+                            'stepped_sine.dwell_s': [5.0]}) == 10.0
+    assert road_duration_s({'profile': 'harmonic', 'harmonic.duration_s': 0.0}) == math.inf
+    assert road_duration_s({'profile': 'chirp', 'chirp.sweep_s': 12.0}) == 12.0
+
+
+@pytest.mark.parametrize('text', ['- 1\n- 2\n', 'road: {profile: harmonic}\n', 'road: [\n'])
+def test_a_file_that_is_not_a_parameter_file_is_refused(tmp_path, text):
+    path = tmp_path / 'bad.yaml'
+    path.write_text(text)
+    with pytest.raises(LaunchError):
+        load_parameters(path)
+
+
+def test_missing_file_is_named(tmp_path):
+    with pytest.raises(LaunchError, match='nope.yaml'):
+        load_parameters(tmp_path / 'nope.yaml')
+
+
+def test_reader_counts_are_the_readers_of_each_topic_in_the_rig():
+    full = reader_counts(['recorder', 'controller', 'analysis', 'road', 'plant'])
+    assert full == {'plant': {'min_state_subscribers': 3, 'min_signals_subscribers': 2, 'min_clock_subscribers': 2},
+                    'road': {'min_subscribers': 3}, 'controller': {'min_command_subscribers': 3}}
+    passive = reader_counts(['analysis', 'road', 'plant'])
+    assert passive == {'plant': {'min_state_subscribers': 1, 'min_signals_subscribers': 1,
+                                 'min_clock_subscribers': 1}, 'road': {'min_subscribers': 2}}
+    probed = reader_counts(['controller', 'road', 'plant'], extra_readers={'/plant/state': 1})
+    assert probed['plant']['min_state_subscribers'] == 2 and probed['controller']['min_command_subscribers'] == 1
+
+
+def test_plan_orders_the_nodes_and_selects_the_delay_model(tmp_path):
+    path = tmp_path / 'p.yaml'
+    path.write_text(PARAMS)
+    passive = plan_rig(load_parameters(path))
+    assert [spec.name for spec in passive.nodes] == ['recorder', 'analysis', 'road', 'plant']
+    assert passive.params['plant']['duration_s'] == 10.0 and not passive.with_controller
+    coefficient = plan_rig(load_parameters(path), delay_model_overrides('coefficient'), record=False)
+    assert [spec.name for spec in coefficient.nodes] == ['controller', 'analysis', 'road', 'plant']
+    assert coefficient.params['plant']['damper_mode'] == 'semi_active'
+    assert coefficient.params['controller']['delay_applies_to'] == 'command'
+    assert coefficient.params['controller']['m1'] == 36.0      # /** reaches a node the file has no section for
+    given = plan_rig(load_parameters(path), {'road': {'min_subscribers': 7}})
+    assert given.params['road']['min_subscribers'] == 7        # a count the user gave stays
+
+
+def test_an_endless_road_is_refused_unless_the_plan_is_unbounded(tmp_path):
+    path = tmp_path / 'p.yaml'
+    path.write_text(PARAMS)
+    endless = {'road': {'profile': 'harmonic', 'harmonic.duration_s': 0.0}}
+    with pytest.raises(LaunchError, match='no end'):
+        plan_rig(load_parameters(path), endless)
+    assert 'duration_s' not in plan_rig(load_parameters(path), endless, bounded=False).params['plant']
