@@ -118,7 +118,7 @@ def test_replayed_road_drives_a_fresh_plant_to_the_same_states(passive_run):
     assert max(np.max(np.abs(original[t])) for t in original) > 1e-3   # the road did move the car
     with BagReader(bag2) as reader:
         assert reader.topics[ROAD_PROFILE].message_count == ROAD_SAMPLES
-    assert 'replay done: /road/profile 2001' in logs2['replay']
+    assert 'replay done: /road/profile 2001' in logs2['replay_node']
 
 
 def test_replay_refuses_a_bag_without_the_topic_and_a_truncated_bag(passive_run, tmp_path):

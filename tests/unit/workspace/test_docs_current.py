@@ -16,12 +16,16 @@ def test_parameter_tables_are_current():
 
 
 def test_every_declared_parameter_is_in_its_node_page():
-    sys.path.insert(0, str(ROOT / 'scripts'))
-    import render_docs
-    for page, table in render_docs.parameter_tables().items():
-        text = (ROOT / 'docs' / 'nodes' / page).read_text(encoding='utf-8')
-        rows = [line for line in table.splitlines() if line.startswith('| `')]
-        assert rows and all(row in text for row in rows), page
+    from skyhook_analysis.parameters import ANALYSIS
+    from skyhook_controller.parameters import CONTROLLER
+    from skyhook_plant.parameters import PLANT, ROAD
+    from skyhook_recording.parameters import RECORDER, REPLAY
+    pages = {'road_node': ROAD, 'plant_node': PLANT, 'controller_node': CONTROLLER, 'analysis_node': ANALYSIS,
+             'recorder_node': RECORDER, 'replay_node': REPLAY}
+    for page, spec in pages.items():
+        text = (ROOT / 'docs' / 'nodes' / f'{page}.md').read_text(encoding='utf-8')
+        rows = [line for line in spec.markdown().splitlines() if line.startswith('| `')]
+        assert len(rows) == len(spec.parameters) and all(row in text for row in rows), page
 
 
 def test_readme_is_a_guide_of_at_most_12_kb_that_starts_with_the_two_commands():
