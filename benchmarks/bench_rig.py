@@ -56,14 +56,14 @@ def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'def
     """
     ticks_before = machine_cpu_ticks()
     from skyhook_bringup.node_processes import NodeProcess, wait_all
-    from skyhook_bringup.rig_plan import OBSERVER_TRANSPORT_ENV
+    from skyhook_bringup.rig_plan import OBSERVER_TRANSPORT_ENV, reader_counts
 
     env = OBSERVER_TRANSPORT_ENV[observer_transport]
     observer_env = {**os.environ, **env} if env else None
 
     summary = logs / 'plant_summary.json'
     duration_s = steps / 1000.0
-    readers = 1 + len(observers)     # of /plant/state and /road/profile: the controller or plant, observers
+    readers = reader_counts(['controller', 'road', 'plant', *observers])
     # The launcher's start order: observers and controller; once the recorder's subscription
     # has matched the controller's writer (its ready file), road and plant.
     recorder = analysis = None
@@ -80,7 +80,7 @@ def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'def
         procs.append(analysis)
     procs.append(NodeProcess('skyhook_controller', 'controller_node', logs / 'controller.log',
                              {'law': 'skyhook_on_off', 'tau_s': 0.01, 'delay_applies_to': 'relative_velocity',
-                              'use_sim_time': True, 'min_command_subscribers': readers}))
+                              'use_sim_time': True, **readers['controller']}))
     if recorder is not None:
         deadline = time.monotonic() + 60.0
         while not ready.exists():
@@ -92,11 +92,10 @@ def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'def
     procs += [
         NodeProcess('skyhook_plant', 'road_node', logs / 'road.log',
                     {'profile': 'stepped_sine', 'stepped_sine.freqs_hz': FREQS_HZ,
-                     'stepped_sine.dwell_s': [duration_s / len(FREQS_HZ)], 'min_subscribers': readers}),
+                     'stepped_sine.dwell_s': [duration_s / len(FREQS_HZ)], **readers['road']}),
         NodeProcess('skyhook_plant', 'plant_node', logs / 'plant.log',
                     {'duration_s': duration_s, 'damper_mode': 'force', 'summary_file': str(summary),
-                     'min_state_subscribers': readers, 'min_signals_subscribers': len(observers),
-                     'min_clock_subscribers': 1 + ('recorder' in observers)}),
+                     **readers['plant']}),
     ]
     plant = procs[-1]
     for proc in procs if sampler is not None else ():

@@ -48,6 +48,8 @@ import yaml  # noqa: E402
 from ament_index_python.packages import get_package_share_directory  # noqa: E402
 
 from skyhook_bringup.node_processes import SOAK_DOMAIN_IDS, NodeProcess, claim_domain_id, wait_all  # noqa: E402
+from skyhook_bringup.rig_plan import reader_counts  # noqa: E402
+from skyhook_common.topics import PLANT_STATE  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PERIOD_NS = 1_000_000                 # control period h of config/paper.yaml
@@ -135,18 +137,18 @@ class RecordedRig:
         dwell_s = [setup.sim_s / len(freqs)] * len(freqs)
         dwell_s[-1] += 1.0
         path = self.logs / 'overrides.yaml'
+        readers = reader_counts(['controller', 'recorder', 'road', 'plant'],
+                                extra_readers={PLANT_STATE: setup.extra_state_subscribers})
         path.write_text(yaml.safe_dump({
             'plant': {'ros__parameters': {
                 'damper_mode': 'force', 'mode': 'lockstep', 'duration_s': float(setup.sim_s),
                 'command_timeout_s': float(setup.command_timeout_s),
-                'min_state_subscribers': 2 + setup.extra_state_subscribers,
-                'min_signals_subscribers': 1, 'min_clock_subscribers': 2,   # recorder; road and recorder
-                'summary_file': str(self.summary_file)}},
-            'road': {'ros__parameters': {'min_subscribers': 2, 'use_sim_time': True, 'stepped_sine': {
+                **readers['plant'], 'summary_file': str(self.summary_file)}},
+            'road': {'ros__parameters': {**readers['road'], 'use_sim_time': True, 'stepped_sine': {
                 'freqs_hz': [float(f) for f in freqs], 'dwell_s': dwell_s}}},
             'controller': {'ros__parameters': {
                 'use_sim_time': True, 'tau_s': float(setup.tau_s), 'delay_applies_to': 'relative_velocity',
-                'min_command_subscribers': 2}}}))
+                **readers['controller']}}}))
         return path
 
     def _wait_ready(self, timeout_s: float) -> None:

@@ -24,6 +24,7 @@ import yaml  # noqa: E402
 from ament_index_python.packages import get_package_share_directory  # noqa: E402
 
 from skyhook_bringup.node_processes import NodeProcess, find_executable, wait_all  # noqa: E402
+from skyhook_bringup.rig_plan import reader_counts  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -43,12 +44,12 @@ def main() -> int:
     ready = logs / 'recorder.ready'
     # node sections override paper.yaml's (a plain -p only overrides its /** section)
     overrides = logs / 'sample_overrides.yaml'
+    readers = reader_counts(['controller', 'recorder', 'road', 'plant'])
     overrides.write_text(yaml.safe_dump({
-        'plant': {'ros__parameters': {'damper_mode': 'force', 'min_state_subscribers': 2,
-                                      'min_clock_subscribers': 2, 'min_signals_subscribers': 1}},
-        'road': {'ros__parameters': {'min_subscribers': 2, 'stepped_sine': {
+        'plant': {'ros__parameters': {'damper_mode': 'force', **readers['plant']}},
+        'road': {'ros__parameters': {**readers['road'], 'stepped_sine': {
             'freqs_hz': [float(f) for f in args.freqs_hz], 'dwell_s': [float(args.dwell_s)]}}},
-        'controller': {'ros__parameters': {'use_sim_time': True}}}))
+        'controller': {'ros__parameters': {'use_sim_time': True, **readers['controller']}}}))
     files = [params_file, overrides]
     # the controller answers whoever asks: start it first, the recorder is ready once it matched
     # the controller's commands; plant and road wait for their subscribers (recorder included)

@@ -49,9 +49,9 @@ def passive_run(tmp_path_factory):
 
 
 def test_stamps_form_the_control_grid(passive_run):
-    messages, _ = passive_run
+    messages, plant_log = passive_run
     stamps = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in messages[PLANT_STATE]])
-    assert len(stamps) == round(len(FREQS_HZ) * DWELL_S * 1000) + 1
+    assert len(stamps) == round(len(FREQS_HZ) * DWELL_S * 1000) + 1, plant_log[-1500:]
     assert np.array_equal(stamps, np.arange(len(stamps)) * 1_000_000)
     clock = [m.clock.sec * 10**9 + m.clock.nanosec for m in messages[CLOCK]]
     assert clock == list(stamps)

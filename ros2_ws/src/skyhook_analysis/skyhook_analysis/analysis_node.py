@@ -11,6 +11,7 @@ ride metrics on /analysis/ride and its status on /diagnostics. When the plant ha
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import subprocess
@@ -75,8 +76,7 @@ class AnalysisNode(Node):
         drop_time_source_subscription(self)
         self._stop = stop
         p = PARAMETERS.declare(self)
-        self.settings = AnalysisSettings(**{name: p[name] for name in AnalysisSettings.__dataclass_fields__
-                                            if name in p})
+        self.settings = AnalysisSettings(**{f.name: p[f.name] for f in dataclasses.fields(AnalysisSettings)})
         self._node_names = {'plant': p['plant_node'], 'controller': p['controller_node'], 'road': p['road_node']}
         self._source = p['configuration_source']
         self._parameter_timeout_s = p['parameter_timeout_s']
@@ -399,7 +399,7 @@ class AnalysisNode(Node):
         self._publish_solved(wait=True)
         self._publish_ride(force=True)
         self._publish_diagnostics()
-        flush_publishers([self._dwell_pub, self._ride_pub, self._config_pub])
+        flush_publishers([self._dwell_pub, self._ride_pub, self._config_pub], logger=self.get_logger())
         self.get_logger().info(f'analysis done ({end_reason or "stopped by " + self._stop.signal_name}): '
                                f'{len(self._results)} dwells measured')
         if self._report_dir:

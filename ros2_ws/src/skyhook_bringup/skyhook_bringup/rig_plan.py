@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
@@ -177,10 +177,6 @@ class RigPlan:
     duration_s: float
     record: bool
     with_controller: bool
-    notes: list[str] = field(default_factory=list)
-
-    def section(self, node: NodeSpec) -> dict:
-        return self.params[node.name]
 
     def write(self, path: Path) -> Path:
         """The plan's parameter file (one section per node of the plan)."""

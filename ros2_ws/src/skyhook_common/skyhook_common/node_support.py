@@ -96,7 +96,7 @@ class PeerWatch:
         return bool(self.gone_timeout_s) and silent > self.gone_timeout_s and publisher_count == 0
 
 
-def flush_publishers(publishers, timeout_s: float = 5.0) -> None:
+def flush_publishers(publishers, timeout_s: float = 5.0, logger=None) -> list[str]:
     """Wait until reliable subscribers acknowledged everything published (before exit).
 
     Returns as soon as all is acknowledged, after timeout_s at most in all (one deadline
@@ -104,10 +104,17 @@ def flush_publishers(publishers, timeout_s: float = 5.0) -> None:
     recorder, never acknowledges, and must not cost timeout_s per publisher). The timeout
     is longer than Fast DDS's 3 s heartbeat period, so a sample the transport dropped
     near the end is still repaired; the publishers' repairs run in parallel meanwhile.
+
+    Returns the topics whose readers did not acknowledge everything in time; with a
+    logger, says so in one warning (a reader may then miss the last messages).
     """
     deadline_s = time.monotonic() + timeout_s
-    for publisher in publishers:
-        publisher.wait_for_all_acked(Duration(seconds=max(0.0, deadline_s - time.monotonic())))
+    unacknowledged = [publisher.topic_name for publisher in publishers
+                      if not publisher.wait_for_all_acked(Duration(seconds=max(0.0, deadline_s - time.monotonic())))]
+    if unacknowledged and logger is not None:
+        logger.warning(f'exit: readers of {", ".join(unacknowledged)} did not acknowledge everything within '
+                       f'{timeout_s:g} s; they may miss the last messages')
+    return unacknowledged
 
 
 def run_node(node_factory, args=None, startup_errors=(), runtime_errors=(),

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 from .errors import ParameterError
@@ -127,13 +127,6 @@ class ParameterSpec:
             raise ValueError(f'{node_name}: parameters declared twice: {", ".join(duplicates)}')
         self._by_name = dict(zip(names, self.parameters))
 
-    def __getitem__(self, name: str) -> Parameter:
-        return self._by_name[name]
-
-    @property
-    def names(self) -> tuple[str, ...]:
-        return tuple(self._by_name)
-
     def declare(self, node) -> dict:
         """Declare every parameter on `node` (an rclpy Node) and return {name: checked value}.
 
@@ -214,8 +207,3 @@ def dataclass_parameters(cls, describe: dict[str, Parameter | str], prefix: str 
                                        infinite_as_zero=infinite or template.infinite_as_zero,
                                        checked_by=template.checked_by or checked_by))
     return out
-
-
-def specs_text(specs: Sequence[ParameterSpec]) -> str:
-    """Tables of several specs, each under its node's name (for a page that documents several)."""
-    return '\n'.join(f'### `{spec.node_name}`\n\n{spec.markdown()}' for spec in specs)

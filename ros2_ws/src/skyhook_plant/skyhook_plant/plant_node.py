@@ -454,7 +454,7 @@ class PlantNode(Node):
         self._publish_diagnostics()
         self._parameter_announcer.announce()
         flush_publishers([self._clock_pub, self._state_pub, self._signals_pub, self._diagnostics.publisher,
-                          self._parameter_announcer.publisher])
+                          self._parameter_announcer.publisher], logger=self.get_logger())
         self.get_logger().info(f'plant done ({self._end_reason}): {core.step_index} steps, {sim_s:.3f} s sim in '
                                f'{wall_s:.2f} s wall; summary {json.dumps(summary)}')
         if self._summary_file:

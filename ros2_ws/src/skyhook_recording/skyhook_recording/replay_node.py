@@ -253,7 +253,7 @@ class Replay(Node):
                 if not self._await_reply(leading_time_ns(message.data)):
                     break
         flush_publishers([p for p in [*self.publishers_by_topic.values(), self.clock_pub] if p is not None],
-                         cfg.reply_timeout_s)
+                         cfg.reply_timeout_s, logger=self.get_logger())
         counts = ', '.join(f'{k} {v}' for k, v in self.published.items())
         self.get_logger().info(f'replay done: {counts}')
         return 0
