@@ -143,7 +143,7 @@ class AnalysisNode(Node):
             process = subprocess.Popen([sys.executable, *PRECOMPILE_COMMAND], stdin=subprocess.DEVNULL,
                                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
         except OSError as err:
-            self.get_logger().warn(f'DDE kernel not precompiled ({err}); the report compiles it')
+            self.get_logger().warning(f'DDE kernel not precompiled ({err}); the report compiles it')
             return None
         try:    # SCHED_IDLE: it runs only on a core nothing else wants (nice 19 slowed the plant)
             os.sched_setscheduler(process.pid, os.SCHED_IDLE, os.sched_param(0))
@@ -219,7 +219,7 @@ class AnalysisNode(Node):
         self._config = config
         if problem:
             self._config_note = problem
-            self.get_logger().warn(f'no averaging predictions: {problem}')
+            self.get_logger().warning(f'no averaging predictions: {problem}')
         else:
             self._predictions = Predictions(config)
             self._config_note = self._predictions.note
@@ -240,7 +240,7 @@ class AnalysisNode(Node):
 
     def _reject(self, topic: str, reason: str, stamp_ns: int, detail: str = '') -> None:
         if self._rejects.reject(topic, reason, time.monotonic()):
-            self.get_logger().warn(f'rejected a {topic} message ({reason}{": " + detail if detail else ""}, '
+            self.get_logger().warning(f'rejected a {topic} message ({reason}{": " + detail if detail else ""}, '
                                    f'stamp {stamp_ns} ns); {self._rejects.total} rejected so far')
 
     def _parse(self, topic: str, raw: bytes):

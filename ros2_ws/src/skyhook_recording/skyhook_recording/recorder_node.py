@@ -230,7 +230,7 @@ class Recorder(Node):
             topic = self.topics.get(name)
             if topic is not None:
                 if any(t != topic.msgtype for t in types):
-                    self.get_logger().warn(f'topic {name} is also published as {", ".join(types)}; '
+                    self.get_logger().warning(f'topic {name} is also published as {", ".join(types)}; '
                                            f'recording {topic.msgtype} only', once=True)
                 continue
             if not self.config.discover or name in IGNORED_TOPICS or len(types) != 1:
@@ -252,7 +252,7 @@ class Recorder(Node):
         self.get_logger().info(f'bag {self.writer.path} closed: {self.writer.message_count} messages '
                                f'({counts}); {self.gaps.total} lost')
         if late:
-            self.get_logger().warn('published before the first message recorded (the subscription was matched '
+            self.get_logger().warning('published before the first message recorded (the subscription was matched '
                                    'late): ' + ', '.join(f'{topic} {n}' for topic, n in sorted(late.items())))
 
 

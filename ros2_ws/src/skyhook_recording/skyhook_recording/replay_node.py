@@ -147,7 +147,7 @@ class Replay(Node):
             time.sleep(0.01)
         lonely = [pub.topic_name for pub, n in wanted.items() if pub.get_subscription_count() < n]
         if lonely:
-            self.get_logger().warn(f'too few subscribers on {", ".join(lonely)} after '
+            self.get_logger().warning(f'too few subscribers on {", ".join(lonely)} after '
                                    f'{self.config.wait_for_subscribers_s} s; playing anyway')
 
     def _take_all(self, sub) -> list[bytes]:
@@ -186,7 +186,7 @@ class Replay(Node):
                                        f'stopping before the message at {t_ns} ns')
                 return False
             if time.monotonic() - last_change > IDLE_WARN_S:
-                self.get_logger().warn(f'followed {rig.CLOCK} stands at {self.followed_clock_ns} ns, '
+                self.get_logger().warning(f'followed {rig.CLOCK} stands at {self.followed_clock_ns} ns, '
                                        f'next message at {t_ns} ns; waiting')
                 last_change = time.monotonic()
             self._wait_on(self.clock_sub, POLL_S)
