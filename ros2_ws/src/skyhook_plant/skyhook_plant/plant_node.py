@@ -1,8 +1,8 @@
 """Plant node: integrates the quarter car from /road/profile and owns sim time (/clock).
 
-A thin shell around plant_core.PlantCore: it moves road samples into the road buffer,
-publishes the state, waits for (lockstep) or picks up (realtime) the damper command,
-and steps the core. docs/nodes/plant_node.md lists every parameter and topic.
+A thin shell around plant_loop.PlantLoop, whose stepping logic (lockstep, realtime,
+fail-safe, re-send) it serves as the transport: serialized road samples and commands in,
+state, clock and signals out, diagnostics and logs. docs/nodes/plant_node.md lists every parameter and topic.
 """
 
 from __future__ import annotations
@@ -28,14 +28,13 @@ from skyhook_common.node_support import (
     run_node,
 )
 from skyhook_common.ros import DirectReader, ServiceResponder, decode_joint_state, ignore, rig_qos, topic_wire
+from skyhook_common.stamps import set_stamp
 from skyhook_common.topics import CLOCK, DAMPER_COMMAND, PLANT_SIGNALS, PLANT_STATE, ROAD_PROFILE
 from skyhook_common.vehicle import vehicle_from
 from skyhook_common.wire import ClockWire
 from skyhook_plant.parameters import PLANT as PARAMETERS
 from skyhook_plant.plant_core import PlantConfig, PlantCore, RoadSampleBuffer
-from skyhook_plant.timing import LatenessHistogram
-
-POLL_S = 0.05  # longest blocking wait, so a stop signal is seen promptly
+from skyhook_plant.plant_loop import PlantLoop
 
 
 class PlantNode(Node):
@@ -94,134 +93,52 @@ class PlantNode(Node):
         self._signals_wire = topic_wire(PLANT_SIGNALS)
         self._road_wire = topic_wire(ROAD_PROFILE)
         self._command_wire = topic_wire(DAMPER_COMMAND)
-        self._clock_ns = 0
-        self._fallback = False
-        self._controller_seen_in_fallback = False
-        self._counts = {'command_timeouts': 0, 'stale_commands': 0, 'fallback_steps': 0, 'late_commands': 0,
-                        'missing_commands': 0, 'overruns': 0, 'road_underruns': 0, 'state_resends': 0,
-                        'repeated_commands': 0}
         self._state_bytes = b''          # the last /plant/state sent, for a re-send
-        self._answered_ns = None         # stamp of the last command taken, None before the first
-        self._jitter = LatenessHistogram()
-        self._end_reason = ''
+        self._loop = PlantLoop(
+            self._core, self, stop, road=self._road, needs_command=self._needs_command,
+            publish_signals=self._publish_signals, clock_every_n=self._clock_every_n,
+            command_timeout_s=self._command_timeout_s, command_resend_s=self._command_resend_s,
+            road_timeout_s=self._road_timeout_s, stop_on_command_timeout=self._on_command_timeout == 'stop',
+            rate_factor=self._rate_factor, realtime_wait_fraction=self._realtime_wait_fraction)
         self.get_logger().info(
             f'plant ready: mode={self._mode} damper_mode={config.damper_mode} h={config.period_s} s '
             f'substeps={config.substeps} c_min={vehicle.c_min:.3f} c_max={vehicle.c_max:.3f} N s/m')
 
-    # ---- the loop ---------------------------------------------------------------
+    # ---- the loop (plant_loop.PlantLoop) ----------------------------------------
 
     def run(self) -> int:
         """Run until the duration, the end of the road, a stop signal or a failure."""
+        loop = self._loop
         if not self._wait_for_graph():
             if not self._stop:
                 return EXIT_RUNTIME_FAILURE
-            self._end_reason = f'stopped by {self._stop.signal_name} during start-up'
+            loop.end_reason = f'stopped by {self._stop.signal_name} during start-up'
             self._finish(0, 0.0)
             return 0
         self._parameter_announcer.announce()      # for the analysis (see ParameterAnnouncer)
         wall_start = time.monotonic()
         end_ns = round(self._duration_s * 1e9) if self._duration_s > 0 else None
-        status = self._run_realtime(end_ns) if self._mode == 'realtime' else self._run_lockstep(end_ns)
+        status = loop.run(end_ns, realtime=self._mode == 'realtime')
         self._finish(status, time.monotonic() - wall_start)
         return status
 
-    def _run_lockstep(self, end_ns) -> int:
-        core = self._core
-        while not self._stop:
-            t_ns = core.time_ns
-            if end_ns is not None and t_ns >= end_ns:
-                self._publish_state(t_ns)
-                self._end_reason = 'duration reached'
-                return 0
-            self._publish_state(t_ns)
-            road_status = self._await_road(core.next_time_ns)
-            if road_status is not None:
-                return road_status
-            hold = self._await_command(t_ns) if self._needs_command else core.damper_hold(None, None)
-            if hold is None:
-                if not self._stop:
-                    return EXIT_RUNTIME_FAILURE
-                break
-            self._step(t_ns, hold)
-        self._end_reason = f'stopped by {self._stop.signal_name}'
-        return 0
+    # ---- PlantTransport over the ROS graph ----------------------------------------
 
-    def _run_realtime(self, end_ns) -> int:
-        core = self._core
-        wall_period_s = core.config.period_s / self._rate_factor
-        # Start the wall clock once the road's first samples are in and the diagnostics
-        # path has run once (its first call imports and allocates), not before.
-        road_status = self._await_road(core.next_time_ns)
-        if road_status is not None:
-            return road_status
-        self._counts['road_underruns'] = 0
-        self._publish_diagnostics()
-        start = time.monotonic() + 0.01
-        last_command = None
-        last_command_wall = time.monotonic()
-        while not self._stop:
-            t_ns = core.time_ns
-            deadline = start + core.step_index * wall_period_s
-            self._jitter.add(_sleep_until(deadline))
-            if end_ns is not None and t_ns >= end_ns:
-                self._publish_state(t_ns)
-                self._end_reason = 'duration reached'
-                return 0
-            self._drain_road()
-            if not self._road.covers(core.next_time_ns):
-                if self._road_source_gone():
-                    self._publish_state(t_ns)
-                    self._end_reason = 'road ended'
-                    return 0
-                self._counts['road_underruns'] += 1
-            self._publish_state(t_ns)
-            if self._needs_command:
-                answer, newest = self._collect_commands(t_ns, deadline + self._realtime_wait_fraction * wall_period_s)
-                if answer is None and newest is not None:
-                    self._counts['late_commands'] += 1
-                    answer = newest
-                if answer is not None:
-                    last_command = answer
-                    last_command_wall = time.monotonic()
-                elif last_command is not None:
-                    self._counts['missing_commands'] += 1
-                if time.monotonic() - last_command_wall > self._command_timeout_s:
-                    if not self._fallback:
-                        self._enter_fallback(t_ns)
-                        if self._on_command_timeout == 'stop':
-                            return EXIT_RUNTIME_FAILURE
-                    last_command = None
-                elif self._fallback and answer is not None:
-                    self._leave_fallback(t_ns)
-                hold = core.damper_hold(*(last_command or (None, None)), fallback=self._fallback)
-            else:
-                hold = core.damper_hold(None, None)
-            self._step(t_ns, hold, realtime=True)
-            if time.monotonic() > deadline + wall_period_s:
-                self._counts['overruns'] += 1
-        self._end_reason = f'stopped by {self._stop.signal_name}'
-        return 0
+    def publish_state(self, t_ns: int, state: tuple, with_clock: bool) -> None:
+        if with_clock:
+            self._clock_pub.publish(self._clock_wire.encode(t_ns))
+        x1, v1, x2, v2 = state
+        self._state_bytes = self._state_wire.encode(t_ns, x1, x2, v1, v2)
+        self._state_pub.publish(self._state_bytes)
+        self._publish_pending_signals()
 
-    def _step(self, t_ns: int, hold, realtime: bool = False) -> None:
-        core = self._core
-        force, coeff = hold
-        if self._publish_signals:
-            road_x, road_v = self._road_at(t_ns * 1e-9, realtime)
-            self._pending_signals = self._signals_wire.encode(t_ns, *core.signals(road_x, road_v, force,
-                                                                                coeff).as_tuple())
-        if self._fallback:
-            self._counts['fallback_steps'] += 1
-        road = self._road.evaluate if not realtime else self._road_clamped
-        core.step(road, force, coeff)
-        self._road.discard_before(core.time_ns)
-        if core.step_index & 255 == 0:        # housekeeping, not every step
-            self._service_responder.poll()
-            if self._diagnostics.due():
-                self._publish_diagnostics()
+    def resend_state(self, t_ns: int) -> None:
+        self._state_pub.publish(self._state_bytes)
 
-    # ---- road -------------------------------------------------------------------
+    def publish_signals(self, t_ns: int, signals) -> None:
+        self._pending_signals = self._signals_wire.encode(t_ns, *signals.as_tuple())
 
-    def _drain_road(self) -> None:
+    def take_road(self, road: RoadSampleBuffer) -> None:
         take = self._road_reader.take
         sub = self._road_sub
         wire = self._road_wire
@@ -229,172 +146,53 @@ class PlantNode(Node):
             sample, problem = decode_joint_state(wire, raw)
             if problem is None:
                 try:
-                    self._road.append(*sample)
+                    road.append(*sample)
                     continue
                 except ValueError:
                     problem = 'stamp_not_increasing'
-            self._reject(ROAD_PROFILE, problem, sample[0])
+            self.reject(ROAD_PROFILE, problem, sample[0])
 
-    def _await_road(self, need_ns: int):
-        """Wait until the road covers need_ns. None when it does, else the exit status."""
-        self._drain_road()
-        if self._road.last_stamp_ns is not None and self._road.last_stamp_ns >= need_ns:
-            return None
-        self._counts['road_underruns'] += 1
-        started = time.monotonic()
-        while not self._stop:
-            self._road_reader.wait(POLL_S)
-            self._drain_road()
-            if self._road.last_stamp_ns is not None and self._road.last_stamp_ns >= need_ns:
-                return None
-            waited = time.monotonic() - started
-            if self._road_source_gone() and waited > 0.5:
-                self._end_reason = 'road ended'
-                return 0
-            if waited > self._road_timeout_s:
-                self.get_logger().error(
-                    f'no road sample for t >= {need_ns * 1e-9:.6f} s within road_timeout_s = '
-                    f'{self._road_timeout_s} s; stopping')
-                self._end_reason = 'road timeout'
-                return EXIT_RUNTIME_FAILURE
-        self._end_reason = f'stopped by {self._stop.signal_name}'
-        return 0
-
-    def _road_source_gone(self) -> bool:
-        return self._road_sub.get_publisher_count() == 0
-
-    def _road_at(self, t_s: float, realtime: bool):
-        return self._road_clamped(t_s) if realtime else self._road.evaluate(t_s)
-
-    def _road_clamped(self, t_s: float):
-        """Realtime: the road, held at its last sample if the source fell behind."""
-        road = self._road
-        if road.last_stamp_ns is None:
-            return 0.0, 0.0
-        if t_s * 1e9 >= road.last_stamp_ns:
-            return road.evaluate(road.last_stamp_ns * 1e-9)[0], 0.0
-        return road.evaluate(max(t_s, road.first_stamp_ns * 1e-9))
-
-    # ---- commands ---------------------------------------------------------------
-
-    def _await_command(self, t_ns: int):
-        """Lockstep: the damper hold answering state t_ns (or the fallback hold).
-
-        Until the first command has come, the state is re-sent every command_resend_s:
-        DDS matches each writer with each reader on its own, so the plant can see the
-        controller's command writer before that writer sees the plant's reader, and a
-        command written in between never arrives. The controller answers a re-sent
-        (identical) state again; an answer that comes twice is counted and dropped.
-        """
-        core = self._core
-        deadline = resend_at = None
-        while True:
-            msg = self._command_reader.take(self._command_sub)
-            if msg is None:
-                if self._fallback:
-                    if self._controller_seen_in_fallback:
-                        self._leave_fallback(t_ns)
-                    return core.damper_hold(None, None, fallback=True)
-                now = time.monotonic()
-                if deadline is None:
-                    deadline = now + self._command_timeout_s
-                    if self._answered_ns is None and self._command_resend_s > 0:
-                        resend_at = now + self._command_resend_s
-                elif resend_at is not None and now >= resend_at and now < deadline:
-                    self._resend_state(t_ns)
-                    resend_at = now + self._command_resend_s
-                if now >= deadline:
-                    self._enter_fallback(t_ns)
-                    if self._on_command_timeout == 'stop':
-                        self._end_reason = 'command timeout'
-                        return None
-                    return core.damper_hold(None, None, fallback=True)
-                if self._stop:
-                    return None
-                self._command_reader.wait(max(0.0, min(POLL_S, deadline - now,
-                                                       (resend_at or deadline) - now)))
-                continue
-            command = self._check_command(msg)
-            if command is None:
-                continue
-            stamp, force, vr = command
-            if stamp == t_ns:
-                if self._fallback:
-                    self._leave_fallback(t_ns)
-                self._answered_ns = t_ns
-                return core.damper_hold(force, vr)
-            if stamp == self._answered_ns:
-                self._counts['repeated_commands'] += 1
-            elif stamp < t_ns:
-                self._counts['stale_commands'] += 1
-                self._controller_seen_in_fallback = self._fallback
-            else:
-                self._reject(DAMPER_COMMAND, 'stamp_in_future', stamp)
-
-    def _collect_commands(self, t_ns: int, until_wall_s: float):
-        """Realtime: (command answering t_ns or None, newest other command or None)."""
-        newest = None
-        newest_stamp = -1
-        while True:
-            msg = self._command_reader.take(self._command_sub)
-            if msg is None:
-                remaining = until_wall_s - time.monotonic()
-                if remaining <= 0:
-                    return None, newest
-                self._command_reader.wait(remaining)
-                continue
-            command = self._check_command(msg)
-            if command is None:
-                continue
-            stamp, force, vr = command
-            if stamp == t_ns:
-                return (force, vr), None
-            if stamp > t_ns:
-                self._reject(DAMPER_COMMAND, 'stamp_in_future', stamp)
-            elif stamp > newest_stamp:
-                newest, newest_stamp = (force, vr), stamp
-
-    def _check_command(self, raw: bytes):
-        """(stamp ns, F, vr) of a serialized command, or None (rejected, counted)."""
-        command, problem = decode_joint_state(self._command_wire, raw)
-        if problem is None:
-            return command
-        self._reject(DAMPER_COMMAND, problem, command[0])
+    def take_command(self):
+        while (raw := self._command_reader.take(self._command_sub)) is not None:
+            command, problem = decode_joint_state(self._command_wire, raw)
+            if problem is None:
+                return command
+            self.reject(DAMPER_COMMAND, problem, command[0])
         return None
 
-    def _resend_state(self, t_ns: int) -> None:
-        self._state_pub.publish(self._state_bytes)
-        self._counts['state_resends'] += 1
-        self.get_logger().warn(
-            f'no answer to the state at t = {t_ns * 1e-9:.6f} s after command_resend_s = {self._command_resend_s} s: '
-            f'sent it again (the controller\'s command writer may not have matched this plant yet)')
+    def wait_road(self, timeout_s: float) -> None:
+        self._road_reader.wait(timeout_s)
 
-    def _enter_fallback(self, t_ns: int) -> None:
-        self._fallback = True
-        self._controller_seen_in_fallback = False
-        self._counts['command_timeouts'] += 1
-        self.get_logger().error(
-            f'no damper command for t = {t_ns * 1e-9:.6f} s within command_timeout_s = {self._command_timeout_s} s: '
-            f'fail-safe damping zeta = {self._core.config.fallback_zeta} '
-            f'({"carrying on" if self._on_command_timeout == "fallback" else "stopping"})')
-        self._publish_diagnostics()
+    def wait_command(self, timeout_s: float) -> None:
+        self._command_reader.wait(timeout_s)
 
-    def _leave_fallback(self, t_ns: int) -> None:
-        self._fallback = False
-        self._controller_seen_in_fallback = False
-        self.get_logger().warn(f'damper commands are back at t = {t_ns * 1e-9:.6f} s: control resumed')
+    def road_source_gone(self) -> bool:
+        return self._road_sub.get_publisher_count() == 0
+
+    def report(self, event: str, t_ns: int) -> None:
+        logger = self.get_logger()
+        if event == 'resend':
+            logger.warning(
+                f'no answer to the state at t = {t_ns * 1e-9:.6f} s after command_resend_s = {self._command_resend_s} '
+                "s: sent it again (the controller's command writer may not have matched this plant yet)")
+        elif event == 'fallback':
+            logger.error(
+                f'no damper command for t = {t_ns * 1e-9:.6f} s within command_timeout_s = {self._command_timeout_s} '
+                f's: fail-safe damping zeta = {self._core.config.fallback_zeta} '
+                f'({"carrying on" if self._on_command_timeout == "fallback" else "stopping"})')
+            self._publish_diagnostics()
+        elif event == 'resumed':
+            logger.warning(f'damper commands are back at t = {t_ns * 1e-9:.6f} s: control resumed')
+        elif event == 'road_timeout':
+            logger.error(f'no road sample for t >= {t_ns * 1e-9:.6f} s within road_timeout_s = '
+                         f'{self._road_timeout_s} s; stopping')
+
+    def housekeeping(self) -> None:
+        self._service_responder.poll()
+        if self._diagnostics.due():
+            self._publish_diagnostics()
 
     # ---- output -----------------------------------------------------------------
-
-    def _publish_state(self, t_ns: int) -> None:
-        core = self._core
-        if core.step_index % self._clock_every_n == 0:
-            self._clock_ns = t_ns
-            self._clock_pub.publish(self._clock_wire.encode(t_ns))
-        x1, v1, x2, v2 = core.state
-        self._state_bytes = self._state_wire.encode(t_ns, x1, x2, v1, v2)
-        self._state_pub.publish(self._state_bytes)
-        self._publish_pending_signals()
 
     def _publish_pending_signals(self) -> None:
         """Publish the previous step's signals, now that the controller has the new state.
@@ -406,56 +204,57 @@ class PlantNode(Node):
             self._signals_pub.publish(self._pending_signals)
             self._pending_signals = None
 
-    def _reject(self, topic: str, reason: str, stamp_ns: int) -> None:
+    def reject(self, topic: str, reason: str, stamp_ns: int) -> None:
         if self._rejects.reject(topic, reason, time.monotonic()):
-            self.get_logger().warn(f'rejected a {topic} message ({reason}, stamp {stamp_ns} ns); '
-                                   f'{self._rejects.total} rejected so far')
+            self.get_logger().warning(f'rejected a {topic} message ({reason}, stamp {stamp_ns} ns); '
+                                      f'{self._rejects.total} rejected so far')
 
     def _status_values(self):
-        core = self._core
+        core, loop = self._core, self._loop
         values = [('step', core.step_index), ('sim_time_s', f'{core.time_ns * 1e-9:.6f}'), ('mode', self._mode),
-                  ('damper_mode', core.config.damper_mode), ('fallback_active', self._fallback)]
-        values += sorted(self._counts.items()) + [('road_spacing_changes', self._road.spacing_changes)]
-        if self._jitter.count:
-            values += [('jitter_p50_s', f'{self._jitter.percentile_s(50):.6f}'),
-                       ('jitter_p99_s', f'{self._jitter.percentile_s(99):.6f}'),
-                       ('jitter_max_s', f'{self._jitter.max_s:.6f}')]
+                  ('damper_mode', core.config.damper_mode), ('fallback_active', loop.fallback)]
+        values += sorted(loop.counts.items()) + [('road_spacing_changes', self._road.spacing_changes)]
+        if loop.jitter.count:
+            values += [('jitter_p50_s', f'{loop.jitter.percentile_s(50):.6f}'),
+                       ('jitter_p99_s', f'{loop.jitter.percentile_s(99):.6f}'),
+                       ('jitter_max_s', f'{loop.jitter.max_s:.6f}')]
         values += [('clock_publishers', self.count_publishers(CLOCK)),
                    ('command_publishers', self._command_sub.get_publisher_count())]
         return values + self._rejects.as_key_values()
 
     def _publish_diagnostics(self) -> None:
+        loop = self._loop
         level, message = OK, 'running'
-        if self._rejects.total or self._counts['stale_commands'] or self._counts['late_commands'] \
+        if self._rejects.total or loop.counts['stale_commands'] or loop.counts['late_commands'] \
                 or self._road.spacing_changes:
             level, message = WARN, 'running; some input rejected or late'
         if self._command_sub.get_publisher_count() > 1:
             level, message = WARN, f'{self._command_sub.get_publisher_count()} publishers on {DAMPER_COMMAND}'
         if self.count_publishers(CLOCK) > 1:
             level, message = ERROR, f'another node publishes {CLOCK}: two sim clocks'
-        if self._fallback:
+        if loop.fallback:
             level, message = ERROR, 'no damper commands: fail-safe damping active'
         stamp = Clock().clock
-        stamp.sec, stamp.nanosec = divmod(self._clock_ns, 1_000_000_000)
+        set_stamp(stamp, loop.last_clock_ns)
         self._diagnostics.publish(level, message, self._status_values(), stamp)
 
     def _finish(self, status: int, wall_s: float) -> None:
-        core = self._core
+        core, loop = self._core, self._loop
         sim_s = core.time_ns * 1e-9
-        summary = {'status': status, 'end_reason': self._end_reason, 'steps': core.step_index, 'sim_time_s': sim_s,
+        summary = {'status': status, 'end_reason': loop.end_reason, 'steps': core.step_index, 'sim_time_s': sim_s,
                    'wall_time_s': wall_s, 'steps_per_s': core.step_index / wall_s if wall_s > 0 else 0.0,
-                   'mode': self._mode, 'damper_mode': core.config.damper_mode, **self._counts,
+                   'mode': self._mode, 'damper_mode': core.config.damper_mode, **loop.counts,
                    'rejected': self._rejects.total, 'road_spacing_changes': self._road.spacing_changes,
-                   'fallback_active': self._fallback}
-        if self._jitter.count:
-            summary.update(jitter_p50_s=self._jitter.percentile_s(50), jitter_p99_s=self._jitter.percentile_s(99),
-                           jitter_max_s=self._jitter.max_s)
+                   'fallback_active': loop.fallback}
+        if loop.jitter.count:
+            summary.update(jitter_p50_s=loop.jitter.percentile_s(50), jitter_p99_s=loop.jitter.percentile_s(99),
+                           jitter_max_s=loop.jitter.max_s)
         self._publish_pending_signals()
         self._publish_diagnostics()
         self._parameter_announcer.announce()
         flush_publishers([self._clock_pub, self._state_pub, self._signals_pub, self._diagnostics.publisher,
                           self._parameter_announcer.publisher], logger=self.get_logger())
-        self.get_logger().info(f'plant done ({self._end_reason}): {core.step_index} steps, {sim_s:.3f} s sim in '
+        self.get_logger().info(f'plant done ({loop.end_reason}): {core.step_index} steps, {sim_s:.3f} s sim in '
                                f'{wall_s:.2f} s wall; summary {json.dumps(summary)}')
         if self._summary_file:
             with open(self._summary_file, 'w', encoding='utf-8') as handle:
@@ -485,16 +284,6 @@ class PlantNode(Node):
                 return False
             time.sleep(0.02)
         return False
-
-
-def _sleep_until(deadline_s: float) -> float:
-    """Sleep, then spin for the last 0.3 ms; returns how late we woke up, s."""
-    remaining = deadline_s - time.monotonic()
-    if remaining > 0.0003:
-        time.sleep(remaining - 0.0003)
-    while (now := time.monotonic()) < deadline_s:
-        pass
-    return now - deadline_s
 
 
 def main(args=None):

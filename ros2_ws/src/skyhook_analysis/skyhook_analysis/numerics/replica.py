@@ -27,6 +27,7 @@ from skyhook_controller.controller_core import ControllerCore
 from skyhook_controller.delay_queue import DelayConfig
 from skyhook_controller.laws import Law, law_class
 from skyhook_plant.plant_core import PlantConfig, PlantCore, RoadSampleBuffer
+from skyhook_plant.plant_loop import PlantLoop
 
 
 @dataclass(frozen=True)
@@ -172,24 +173,9 @@ def simulate(vehicle: QuarterCarParams, plant: PlantConfig, profile, duration_s:
         raise ParameterError('duration_s', duration_s, f'must not exceed the road ({profile.duration_s} s)')
 
     car = PlantCore(vehicle, plant, initial_state)
-    states = np.empty((steps + 1, 4))
-    commands = np.zeros((steps, 2))
-    forces = np.empty(steps)
-    states[0] = car.state
-    evaluate = buffer.evaluate
-    step_core = core.step if core is not None else None
-    for k in range(steps):
-        t_ns = car.time_ns
-        if step_core is not None:
-            x1, v1, x2, v2 = car.state
-            force, vr = step_core(t_ns, x1, v1, x2, v2)
-            commands[k] = force, vr
-            hold = car.damper_hold(force, vr)
-        else:
-            hold = car.damper_hold(None, None)
-        states[k + 1] = car.step(evaluate, *hold)
-        forces[k] = car.applied_force_n
-        buffer.discard_before(car.time_ns)
+    replica = _InProcessRig(car, core, steps)
+    loop = PlantLoop(car, replica, _NO_STOP, road=buffer, needs_command=core is not None)
+    loop.run(steps * period_ns)
 
     if passive:
         model, law_name, tau_s, initial = 'passive', '', 0.0, 0
@@ -199,9 +185,79 @@ def simulate(vehicle: QuarterCarParams, plant: PlantConfig, profile, duration_s:
         except ParameterError:
             model = f'{delay.applies_to}+{plant.damper_mode}'
         law_name, tau_s, initial = law.describe(), delay.effective_tau_s, core.initial_commands
-    return DiscreteRigResult(stamps_ns=np.arange(steps + 1, dtype=np.int64) * period_ns, states=states,
-                             commands=commands, damper_force_n=forces, delay_model=model, law=law_name,
+    return DiscreteRigResult(stamps_ns=np.arange(steps + 1, dtype=np.int64) * period_ns, states=replica.states,
+                             commands=replica.commands, damper_force_n=replica.forces, delay_model=model, law=law_name,
                              tau_effective_s=tau_s, initial_commands=initial)
+
+
+class _NoStop:
+    """The replica runs to its end: no stop request ever comes."""
+
+    signal_name = ''
+
+    def __bool__(self) -> bool:
+        return False
+
+
+_NO_STOP = _NoStop()
+
+
+class _InProcessRig:
+    """The replica's PlantTransport: the controller core answers each state in this process.
+
+    The plant loop is the live plant's own (plant_loop.PlantLoop); the road is in the
+    buffer before the run and every state gets its answer at once, so the loop never
+    waits, and the states, commands and applied forces are recorded step by step.
+    """
+
+    def __init__(self, car: PlantCore, controller: ControllerCore | None, steps: int):
+        self._car = car
+        self._controller = controller
+        self._answer = None
+        self.states = np.empty((steps + 1, 4))
+        self.commands = np.zeros((steps, 2))
+        self.forces = np.empty(steps)
+
+    def publish_state(self, t_ns: int, state: tuple, with_clock: bool) -> None:
+        k = self._car.step_index
+        self.states[k] = state
+        if k:
+            self.forces[k - 1] = self._car.applied_force_n
+        if self._controller is not None and k < len(self.commands):   # the final state needs no answer
+            force, vr = self._controller.step(t_ns, *state)
+            self.commands[k] = force, vr
+            self._answer = (t_ns, force, vr)
+
+    def take_command(self):
+        answer, self._answer = self._answer, None
+        return answer
+
+    def take_road(self, road) -> None:
+        pass
+
+    def road_source_gone(self) -> bool:
+        return False
+
+    def resend_state(self, t_ns: int) -> None:
+        raise AssertionError('the replica answers every state at once')
+
+    def wait_road(self, timeout_s: float) -> None:
+        raise AssertionError('the replica\'s road is buffered before the run')
+
+    def wait_command(self, timeout_s: float) -> None:
+        raise AssertionError('the replica answers every state at once')
+
+    def publish_signals(self, t_ns: int, signals) -> None:
+        pass
+
+    def reject(self, topic: str, reason: str, stamp_ns: int) -> None:
+        raise AssertionError(f'the replica rejected its own {topic} ({reason})')
+
+    def report(self, event: str, t_ns: int) -> None:
+        raise AssertionError(f'the replica reported {event} at {t_ns} ns')
+
+    def housekeeping(self) -> None:
+        pass
 
 
 @dataclass(frozen=True)

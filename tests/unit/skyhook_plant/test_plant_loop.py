@@ -1,0 +1,132 @@
+"""The plant's stepping logic against a scripted transport (no ROS graph)."""
+
+from __future__ import annotations
+
+from skyhook_common.vehicle import QuarterCarParams
+from skyhook_plant.plant_core import PlantConfig, PlantCore
+from skyhook_plant.plant_loop import PlantLoop
+
+H_NS = 1_000_000
+
+
+class NoStop:
+    signal_name = ''
+
+    def __bool__(self):
+        return False
+
+
+class ScriptedRig:
+    """A transport whose controller answers the states it is told to, with what it is told."""
+
+    def __init__(self, answer=lambda t_ns, state: (t_ns, 10.0, 0.1)):
+        self.answer = answer
+        self.pending = []
+        self.states = []
+        self.events = []
+        self.rejected = []
+        self.resends = 0
+
+    def publish_state(self, t_ns, state, with_clock):
+        self.states.append((t_ns, state, with_clock))
+        reply = self.answer(t_ns, state)
+        if reply is not None:
+            self.pending.extend(reply if isinstance(reply, list) else [reply])
+
+    def resend_state(self, t_ns):
+        self.resends += 1
+
+    def take_command(self):
+        return self.pending.pop(0) if self.pending else None
+
+    def take_road(self, road):
+        pass
+
+    def road_source_gone(self):
+        return False
+
+    def wait_road(self, timeout_s):
+        pass
+
+    def wait_command(self, timeout_s):
+        pass
+
+    def publish_signals(self, t_ns, signals):
+        pass
+
+    def reject(self, topic, reason, stamp_ns):
+        self.rejected.append((topic, reason, stamp_ns))
+
+    def report(self, event, t_ns):
+        self.events.append((event, t_ns))
+
+    def housekeeping(self):
+        pass
+
+
+def make_loop(rig, steps=20, **options):
+    core = PlantCore(QuarterCarParams(), PlantConfig(period_s=0.001, damper_mode='force'))
+    loop = PlantLoop(core, rig, NoStop(), **options)
+    for k in range(steps + 2):
+        loop.road.append(k * H_NS, 0.0, 0.0)
+    return loop
+
+
+def test_lockstep_takes_the_command_answering_each_state_and_applies_it():
+    rig = ScriptedRig()
+    loop = make_loop(rig, clock_every_n=3)
+    assert loop.run(20 * H_NS) == 0 and loop.end_reason == 'duration reached'
+    assert [t for t, _, _ in rig.states] == [k * H_NS for k in range(21)]
+    assert [clock for _, _, clock in rig.states] == [k % 3 == 0 for k in range(21)]
+    assert loop.core.applied_force_n == 10.0 and loop.counts['command_timeouts'] == 0
+
+
+def test_stale_repeated_and_future_commands_are_told_apart():
+    def answer(t_ns, state):
+        replies = [(t_ns + H_NS, 1.0, 0.1)]            # from the future: rejected
+        if t_ns:
+            replies += [(t_ns - H_NS, 1.0, 0.1)]       # the last answer again: a repeat
+        if t_ns >= 2 * H_NS:
+            replies += [(t_ns - 2 * H_NS, 1.0, 0.1)]   # older: stale
+        return [*replies, (t_ns, 2.0, 0.1)]
+    rig = ScriptedRig(answer)
+    loop = make_loop(rig, steps=5)
+    assert loop.run(5 * H_NS) == 0
+    assert loop.counts['repeated_commands'] == 4 and loop.counts['stale_commands'] == 3
+    assert [reason for _, reason, _ in rig.rejected] == ['stamp_in_future'] * 5
+
+
+def test_no_command_falls_back_after_the_timeout_and_resumes_when_commands_return():
+    silent = {3 * H_NS, 4 * H_NS}
+    rig = ScriptedRig(lambda t_ns, state: None if t_ns in silent else (t_ns, 5.0, 0.1))
+    loop = make_loop(rig, steps=8, command_timeout_s=0.02)
+    assert loop.run(8 * H_NS) == 0
+    assert rig.events == [('fallback', 3 * H_NS), ('resumed', 5 * H_NS)]
+    assert loop.counts['command_timeouts'] == 1 and loop.counts['fallback_steps'] == 2 and not loop.fallback
+
+
+def test_stop_on_command_timeout_ends_with_code_3():
+    rig = ScriptedRig(lambda t_ns, state: None if t_ns >= 2 * H_NS else (t_ns, 5.0, 0.1))
+    loop = make_loop(rig, command_timeout_s=0.02, stop_on_command_timeout=True)
+    assert loop.run(20 * H_NS) == 3 and loop.end_reason == 'command timeout'
+    assert loop.core.time_ns == 2 * H_NS
+
+
+def test_the_first_state_is_re_sent_until_it_is_answered():
+    answered = []
+
+    def answer(t_ns, state):
+        return (t_ns, 1.0, 0.1) if answered else None
+    rig = ScriptedRig(answer)
+    loop = make_loop(rig, steps=2, command_timeout_s=1.0, command_resend_s=0.01)
+    original_resend = rig.resend_state
+
+    def resend(t_ns):
+        original_resend(t_ns)
+        if rig.resends == 2:
+            answered.append(True)
+            rig.pending.append((t_ns, 1.0, 0.1))
+    rig.resend_state = resend
+    assert loop.run(2 * H_NS) == 0
+    assert rig.resends == 2 and loop.counts['state_resends'] == 2
+    assert rig.events == [('resend', 0), ('resend', 0)] and loop.counts['command_timeouts'] == 0
