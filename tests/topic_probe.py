@@ -4,28 +4,55 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Mapping
 
 import rclpy
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 
 from skyhook_common.ros import DirectReader, ignore, rig_qos
+
+
+class _Decoded(Mapping):
+    """topic -> the messages received so far, deserialized when they are looked at."""
+
+    def __init__(self, topics: dict):
+        self._types = dict(topics)
+        self.raw = {topic: [] for topic in topics}
+        self._decoded = {topic: [] for topic in topics}
+
+    def __getitem__(self, topic):
+        decoded, raw = self._decoded[topic], self.raw[topic]
+        decoded.extend(deserialize_message(data, self._types[topic]) for data in raw[len(decoded):len(raw)])
+        return decoded
+
+    def __iter__(self):
+        return iter(self._types)
+
+    def __len__(self):
+        return len(self._types)
 
 
 class TopicProbe:
     """Subscribes to topics and stores every message, read in a background thread.
 
     Use as a context manager; `messages[topic]` lists the received messages in order.
+    The thread only takes the serialized messages (they are deserialized when looked
+    at), so it keeps up with the rig's full rate and acknowledges what it received; a
+    probe slower than the plant would make the plant's exit flush run out.
     `on_message(topic, msg)`, if given, runs in the reader thread for every message
-    (a test-side controller answers states there).
+    (a test-side controller answers states there), and then messages are deserialized
+    as they arrive.
     """
 
     def __init__(self, topics: dict, name: str = 'test_probe', on_message=None):
         self._context = rclpy.Context()
         rclpy.init(context=self._context)
         self.node = Node(name, context=self._context)
-        self._subs = {topic: self.node.create_subscription(msg_type, topic, ignore, rig_qos())
+        raw = on_message is None
+        self._subs = {topic: self.node.create_subscription(msg_type, topic, ignore, rig_qos(), raw=raw)
                       for topic, msg_type in topics.items()}
-        self.messages = {topic: [] for topic in topics}
+        self.messages = _Decoded(topics) if raw else {topic: [] for topic in topics}
         self._reader = DirectReader(self.node, self._subs.values())
         self._on_message = on_message
         self._running = True
@@ -36,10 +63,14 @@ class TopicProbe:
         while self._running:
             self._reader.wait(0.05)
             for topic, sub in self._subs.items():
+                if self._on_message is None:
+                    store = self.messages.raw[topic]
+                    while (data := self._reader.take(sub)) is not None:
+                        store.append(data)
+                    continue
                 while (msg := self._reader.take(sub)) is not None:
                     self.messages[topic].append(msg)
-                    if self._on_message is not None:
-                        self._on_message(topic, msg)
+                    self._on_message(topic, msg)
 
     def publisher_count(self, topic: str) -> int:
         """Publishers matched by the probe's subscription of `topic`."""
