@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import math
 
+#: exit codes of every rig node and tool: 0 done, 2 a user's mistake (bad parameter), 3 a runtime failure
+EXIT_BAD_PARAMETER = 2
+EXIT_RUNTIME_FAILURE = 3
+
 
 class ParameterError(ValueError):
     """A model, road, law, delay or node parameter is outside its allowed range.

@@ -15,11 +15,8 @@ from rclpy.duration import Duration
 from rclpy.qos import qos_profile_parameter_events
 from rclpy.signals import SignalHandlerOptions
 
-from skyhook_common.errors import ParameterError
+from skyhook_common.errors import EXIT_BAD_PARAMETER, EXIT_RUNTIME_FAILURE, ParameterError
 from skyhook_common.topics import DIAGNOSTICS
-
-EXIT_BAD_PARAMETER = 2
-EXIT_RUNTIME_FAILURE = 3
 
 
 class StopFlag:

@@ -13,12 +13,12 @@ from __future__ import annotations
 import time
 from typing import Protocol
 
+from skyhook_common.errors import EXIT_RUNTIME_FAILURE
 from skyhook_common.topics import DAMPER_COMMAND
 
 from .plant_core import PlantCore, RoadSampleBuffer
 from .timing import LatenessHistogram
 
-EXIT_RUNTIME_FAILURE = 3
 POLL_S = 0.05  # longest blocking wait, so a stop signal is seen promptly
 HOUSEKEEPING_MASK = 255  # transport housekeeping every 256 steps, not every step
 

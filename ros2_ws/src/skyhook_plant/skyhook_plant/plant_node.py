@@ -15,11 +15,10 @@ from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from skyhook_common.errors import ParameterError
+from skyhook_common.errors import EXIT_RUNTIME_FAILURE, ParameterError
 from skyhook_common.messages import RejectCounter
 from skyhook_common.node_support import (
     ERROR,
-    EXIT_RUNTIME_FAILURE,
     OK,
     WARN,
     DiagnosticsPublisher,
@@ -50,9 +49,7 @@ class PlantNode(Node):
         config = PlantConfig(period_s=p['period_s'], substeps=p['substeps'], damper_mode=p['damper_mode'],
                              passive_zeta=p['passive_zeta'], fallback_zeta=p['fallback_zeta'])
         self._mode = p['mode']
-        self._rate_factor = p['rate_factor']
         self._duration_s = p['duration_s']
-        self._clock_every_n = p['clock_every_n']
         self._publish_signals = p['publish_signals']
         self._command_timeout_s = p['command_timeout_s']
         self._command_resend_s = p['command_resend_s']
@@ -64,7 +61,6 @@ class PlantNode(Node):
             self._min_state_subscribers = 0 if config.damper_mode == 'passive' else 1
         self._min_clock_subscribers = p['min_clock_subscribers']
         self._min_signals_subscribers = p['min_signals_subscribers']
-        self._realtime_wait_fraction = p['realtime_command_wait']
         initial = list(p['initial_state'])
         if len(initial) != 4:
             raise ParameterError('initial_state', initial, 'must be 4 finite numbers [x1, v1, x2, v2]')
@@ -96,10 +92,10 @@ class PlantNode(Node):
         self._state_bytes = b''          # the last /plant/state sent, for a re-send
         self._loop = PlantLoop(
             self._core, self, stop, road=self._road, needs_command=self._needs_command,
-            publish_signals=self._publish_signals, clock_every_n=self._clock_every_n,
+            publish_signals=self._publish_signals, clock_every_n=p['clock_every_n'],
             command_timeout_s=self._command_timeout_s, command_resend_s=self._command_resend_s,
             road_timeout_s=self._road_timeout_s, stop_on_command_timeout=self._on_command_timeout == 'stop',
-            rate_factor=self._rate_factor, realtime_wait_fraction=self._realtime_wait_fraction)
+            rate_factor=p['rate_factor'], realtime_wait_fraction=p['realtime_command_wait'])
         self.get_logger().info(
             f'plant ready: mode={self._mode} damper_mode={config.damper_mode} h={config.period_s} s '
             f'substeps={config.substeps} c_min={vehicle.c_min:.3f} c_max={vehicle.c_max:.3f} N s/m')

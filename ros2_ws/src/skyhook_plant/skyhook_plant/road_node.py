@@ -16,9 +16,8 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from skyhook_common.errors import ParameterError
+from skyhook_common.errors import EXIT_RUNTIME_FAILURE, ParameterError
 from skyhook_common.node_support import (
-    EXIT_RUNTIME_FAILURE,
     OK,
     DiagnosticsPublisher,
     PeerWatch,

@@ -22,8 +22,8 @@ from pathlib import Path
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from skyhook_common.errors import ParameterError
-from skyhook_common.node_support import EXIT_BAD_PARAMETER, EXIT_RUNTIME_FAILURE, run_node
+from skyhook_common.errors import EXIT_BAD_PARAMETER, EXIT_RUNTIME_FAILURE, ParameterError
+from skyhook_common.node_support import run_node
 from skyhook_common.ros import DirectReader, ServiceResponder, drop_time_source_subscription
 from skyhook_recording import BagError, BagWriter, OfferedQos, message_type
 from skyhook_recording.config import (
