@@ -93,7 +93,7 @@ def test_controller_answers_each_good_state_exactly_and_counts_bad_ones(ros_node
     with NodeProcess('skyhook_controller', 'controller_node', tmp_path / 'controller.log', params) as proc:
         drv = StateDriver(ros_node)
         drv.wait_connected()
-        bad = {5: 'nan', 9: 'names', 12: 'lengths', 15: 'duplicate', 18: 'old', 21: 'inf'}
+        bad = {5: 'nan', 9: 'names', 12: 'lengths', 15: 'duplicate', 18: 'old', 21: 'inf', 23: 'garbage'}
         for k in range(40):
             t = k * H
             x1, x2 = 0.01 * math.sin(0.3 * k), 0.02 * math.cos(0.2 * k)
@@ -111,6 +111,8 @@ def test_controller_answers_each_good_state_exactly_and_counts_bad_ones(ros_node
                 drv.send((k - 1) * H, (x1, x2), (v1, v2))
             elif kind == 'old':
                 drv.send(2 * H, (x1, x2), (v1, v2))
+            elif kind == 'garbage':         # bytes that do not decode as a JointState at all
+                drv.pub.publish(b'\x00\x01\x00\x00' + b'\xff' * 13)
             if kind is not None:
                 continue            # the next good state's answer must be the next command
             # a frame_id takes the deserialize-and-check path: still a good state
@@ -137,8 +139,9 @@ def test_controller_answers_each_good_state_exactly_and_counts_bad_ones(ros_node
     rejected = '/plant/state'
     assert diag[f'rejected {rejected} not_finite'] == '2' and diag[f'rejected {rejected} wrong_names'] == '1'
     assert diag[f'rejected {rejected} wrong_length:position'] == '1'
-    assert diag[f'rejected {rejected} stamp_not_increasing'] == '2' and diag['states_rejected'] == '6'
-    assert diag['commands_sent'] == '40' and diag['initial_commands_sent'] == '6' and diag['restarts'] == '1'
+    assert diag[f'rejected {rejected} stamp_not_increasing'] == '2' and diag['states_rejected'] == '7'
+    assert diag[f'rejected {rejected} undecodable'] == '1'
+    assert diag['commands_sent'] == '39' and diag['initial_commands_sent'] == '6' and diag['restarts'] == '1'
     assert diag['states_repeated'] == '1'
     assert diag['tau_effective_s'] == '0.003' and diag['queue_depth'] == '3'
 

@@ -6,7 +6,7 @@ import pytest
 from skyhook_common.delay_models import delay_model_name
 from skyhook_common.errors import ParameterError
 from skyhook_common.vehicle import QuarterCarParams
-from skyhook_controller.controller_core import ControllerCore
+from skyhook_controller.controller_core import OUT_OF_ORDER, REPEATED, RESTARTED, ControllerCore
 from skyhook_controller.delay_queue import DelayConfig, DelayQueue, StampOrderError
 from skyhook_controller.laws import Law, make_law
 
@@ -203,3 +203,29 @@ def test_force_laws_run_with_command_delay_only():
     out = [core.step(k * H, 0.0, 0.1 * k, 0.0, 0.05) for k in range(5)]
     assert [f for f, _ in out] == [0.0, 0.0, 10.0, 11.0, 12.0]
     assert [vr for _, vr in out] == [0.05 - 0.1 * k for k in (0, 1, 0, 1, 2)]
+
+
+def test_respond_repeats_restarts_and_rejects_as_a_live_controller_must():
+    vehicle = QuarterCarParams()
+
+    def controller(**kwargs):
+        return ControllerCore(make_law('skyhook_on_off', vehicle), vehicle,
+                              DelayConfig(tau_s=0.002, applies_to='command'), **kwargs)
+    core, twin = controller(restart_jump_back_s=0.5), controller()
+    states = [(k * 1_000_000, 0.001 * k, 0.1, -0.002 * k, 0.3 - 0.1 * k) for k in range(6)]
+    answers = []
+    for state in states:
+        command, event = core.respond(*state)
+        assert (command, event) == (twin.step(*state), None)
+        answers.append(command)
+    command, event = core.respond(*states[-1])                   # the plant re-sent the last state
+    assert event == REPEATED and command is answers[-1]
+    assert core.respond(states[-1][0], 0.5, 0.1, 0.0, 0.0) == (None, OUT_OF_ORDER)   # same stamp, other values
+    assert core.respond(*states[2]) == (None, OUT_OF_ORDER)     # back by less than restart_jump_back_s
+    late_ns = 5_000_000_000
+    assert core.respond(late_ns, 0.0, 0.0, 0.0, 0.0)[1] is None
+    fresh = controller()
+    for state in states[:3]:                                     # back by 5 s: a new run, law and queue anew
+        command, event = core.respond(*state)
+        assert command == fresh.step(*state) and event == (RESTARTED if state is states[0] else None)
+    assert core.restarted_from_ns == late_ns

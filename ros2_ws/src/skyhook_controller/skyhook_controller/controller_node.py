@@ -43,8 +43,8 @@ from skyhook_common.ros import (
     topic_wire,
 )
 from skyhook_common.vehicle import vehicle_from
-from skyhook_controller.controller_core import ControllerCore
-from skyhook_controller.delay_queue import DelayConfig, StampOrderError
+from skyhook_controller.controller_core import OUT_OF_ORDER, REPEATED, ControllerCore
+from skyhook_controller.delay_queue import DelayConfig
 from skyhook_controller.laws import law_class
 from skyhook_controller.parameters import CONTROLLER as PARAMETERS
 from skyhook_controller.parameters import law_parameters
@@ -73,12 +73,11 @@ class ControllerNode(Node):
         self.delay = DelayConfig(tau_s=p['tau_s'], period_s=p['period_s'], applies_to=p['delay_applies_to'],
                                  initial_command=p['initial_command'], jitter_s=p['delay_jitter_s'],
                                  drop_probability=p['delay_drop_probability'], seed=p['delay_seed'])
-        self.restart_jump_ns = round(p['restart_jump_back_s'] * 1e9)
         self.min_command_subscribers = p['min_command_subscribers']
         self.command_match_timeout_s = p['command_match_timeout_s']
         self.first_command_of_run = True
         diagnostics_period_s = p['diagnostics_period_s']
-        self.core = ControllerCore(self.law, self.vehicle, self.delay)
+        self.core = ControllerCore(self.law, self.vehicle, self.delay, p['restart_jump_back_s'])
         if self.delay.rounding_warning:
             self.get_logger().warning(self.delay.rounding_warning)
 
@@ -102,8 +101,7 @@ class ControllerNode(Node):
         self.superseded = 0
         self.repeated = 0
         self.restarts = 0
-        self.last_state = None              # the last state run through the core, and its answer
-        self.last_answer = None
+        self.last_answer = None             # the last answer sent (a re-sent state gets this object again)
         self.clock_ns = None
         self.age_last_s = math.nan
         self.age_max_s = 0.0
@@ -155,36 +153,35 @@ class ControllerNode(Node):
         self.received += 1
         state = self.state_wire.parse(raw)
         if state is None:                   # not the plant's canonical layout: check it field by field
-            state = self.check(deserialize_message(raw, JointState))
+            try:
+                msg = deserialize_message(raw, JointState)
+            except Exception:  # noqa: BLE001 - any undecodable payload is one rejection
+                return self.reject('undecodable', -1, f'{len(raw)} bytes')
+            state = self.check(msg)
             if state is None:
                 return None
         stamp_ns, x1, x2, v1, v2 = state
         total = x1 + x2 + v1 + v2           # NaN or inf in any value makes this test fail
         if total - total != 0.0:
             return self.reject('not_finite', stamp_ns, state)
-        try:
-            answer = (stamp_ns, *self.core.step(stamp_ns, x1, v1, x2, v2))
-        except StampOrderError:
-            last = self.core.last_stamp_ns
-            if state == self.last_state:       # same stamp and values (not bytes: padding may differ)
+        command, event = self.core.respond(stamp_ns, x1, v1, x2, v2)
+        if event is not None:
+            if event == OUT_OF_ORDER:
+                return self.reject(OUT_OF_ORDER, stamp_ns, state)
+            if event == REPEATED:
                 self.repeated += 1          # the plant re-sent a state: the same answer again
                 return self.last_answer
-            if stamp_ns >= last - self.restart_jump_ns:
-                return self.reject('stamp_not_increasing', stamp_ns, state)
-            self.restart(stamp_ns, last)
-            answer = (stamp_ns, *self.core.step(stamp_ns, x1, v1, x2, v2))
-        self.last_state = state
-        self.last_answer = answer
+            self.restarted(stamp_ns)
+        self.last_answer = answer = (stamp_ns, *command)
         return answer
 
-    def restart(self, stamp_ns: int, last_ns: int) -> None:
+    def restarted(self, stamp_ns: int) -> None:
         """Sim time jumped back by more than restart_jump_back_s: a new run (plant restarted, replay)."""
         self.restarts += 1
-        self.core.reset()
         self.first_command_of_run = True
         self.get_logger().warning(
-            f'state stamp jumped back from {last_ns * 1e-9:.6f} s to {stamp_ns * 1e-9:.6f} s: new run, law and '
-            f'delay queue restarted (initial command until the queue has filled again)')
+            f'state stamp jumped back from {self.core.restarted_from_ns * 1e-9:.6f} s to {stamp_ns * 1e-9:.6f} s: '
+            'new run, law and delay queue restarted (initial command until the queue has filled again)')
 
     def check(self, msg):
         """(stamp_ns, x1, x2, v1, v2) of a deserialized state, or None (rejected)."""
