@@ -29,7 +29,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from skyhook_analysis.live.analyzer import AnalysisSettings, DelayMeter, DwellResult, LiveAnalyzer
-from skyhook_analysis.numerics.dde import PRECOMPILE_COMMAND
+from skyhook_analysis.numerics.compiled import PRECOMPILE_COMMAND
 from skyhook_analysis.parameters import ANALYSIS as PARAMETERS
 from skyhook_analysis.report.rig_configuration import (
     Predictions,
@@ -64,7 +64,7 @@ WATCHED_STATUS = ('skyhook_plant: plant', 'skyhook_controller: controller')
 # What the analysis reads, as the rig publishes it: topic -> (joint names, array fields, values per field).
 ROAD_PARAMETER_WAIT_S = 5.0   # the road's parameters are optional: wait this much longer for them, s
 BATCH_PERIOD_S = 0.02      # the loop drains its subscriptions this often (fewer wake-ups than one per message)
-PRECOMPILE_WAIT_S = 300.0   # longest the report waits for the background compile of the DDE kernel, s
+PRECOMPILE_WAIT_S = 300.0   # longest the report waits for the background compile of the kernels, s
 SIGNAL_BODY, SIGNAL_STROKE, SIGNAL_TYRE = (topics.SIGNAL_NAMES.index(n) for n in
                                            ('body_acceleration', 'suspension_stroke', 'tyre_dynamic_force'))
 
@@ -82,6 +82,7 @@ class AnalysisNode(Node):
         self._parameter_timeout_s = p['parameter_timeout_s']
         self._report_dir = p['report_dir']
         self._offline_reference = p['offline_reference']
+        self._control_rate_divisors = [d for d in p['control_rate_divisors'] if d > 1]
         self._ride_period_s = p['ride_period_s']
         self._watch = PeerWatch(p['plant_gone_timeout_s'], p['plant_silent_timeout_s'])
 
@@ -133,7 +134,7 @@ class AnalysisNode(Node):
                                f'report {"to " + self._report_dir if self._report_dir else "off"}')
 
     def _start_precompile(self):
-        """Compile the report's DDE kernel now, at idle priority, while the run goes on.
+        """Compile the report's numba kernels now, at idle priority, while the run goes on.
 
         On a cold numba cache that takes about 40 s, which the report would otherwise
         add at the end; on a warm one it is a 2 s load. A process of its own, not a
@@ -407,6 +408,7 @@ class AnalysisNode(Node):
             report = write_report(Path(self._report_dir), self._config, self._results,
                                   self._analyzer.ride_summary(), self._delay, self.settings,
                                   offline_reference=self._offline_reference,
+                                  control_rate_divisors=self._control_rate_divisors,
                                   received=dict(self._received),
                                   repeated={t: n for t, n in self._repeated.items() if n}, rejected=self._rejects.total,
                                   node_status=self.node_status)
