@@ -21,6 +21,8 @@ SETTINGS = {
                                   'steady', **POSITIVE),
     'settle_cycles': Parameter('', 0, 'consecutive cycles below settle_tolerance for steady state', minimum=1),
     'window_s': Parameter('', 0.0, 'measured window at the end of each dwell (whole cycles)', 's', **POSITIVE),
+    'spectrum_window_s': Parameter('', 0.0, "window at the end of each dwell whose spectrum classifies the response "
+                                   '(periodic, subharmonic, quasi-periodic, growing, settling)', 's', **POSITIVE),
 }
 
 ANALYSIS = ParameterSpec('analysis', [
@@ -32,7 +34,10 @@ ANALYSIS = ParameterSpec('analysis', [
               f'{RIG_CONFIGURATION} from a replayed bag), nodes or topic', choices=CONFIGURATION_SOURCES),
     Parameter('parameter_timeout_s', 30.0, "wait this long (wall) for the nodes' parameters", 's', **POSITIVE),
     Parameter('report_dir', '', 'write report.md, CSV and PNG here when the run ends ("" = no report)'),
-    Parameter('offline_reference', True, 'report: also run the offline numerics (DDE) at the measured frequencies'),
+    Parameter('offline_reference', True, 'report: also run the offline references (replica, DDE, control-rate '
+              'study) at the measured dwells'),
+    Parameter('control_rate_divisors', [2, 4, 10], 'report: the control-rate study re-runs the loop offline at h / d '
+              'for each d (whole numbers >= 2; [1] = no study)', minimum=1),
     Parameter('ride_period_s', 1.0, f'sim time between {ANALYSIS_RIDE} messages', 's', **POSITIVE),
     Parameter('plant_gone_timeout_s', 2.0, f'finish (report, exit 0) once {PLANT_STATE} has had no publisher this '
               'long after data (0 = never)', 's', **NON_NEGATIVE),

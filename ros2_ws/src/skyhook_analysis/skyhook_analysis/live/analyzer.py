@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from skyhook_analysis.live.iso2631 import WkFilter
+from skyhook_analysis.live.spectrum import ResponseClass, classify_response, spectrum_start_s
 from skyhook_analysis.live.transmissibility import DwellMeasurement, first_harmonic, measure_dwell
 from skyhook_common.errors import ParameterError, require_positive
 
@@ -48,6 +49,9 @@ class AnalysisSettings:
             the response is steady (> 0).
         settle_cycles: consecutive cycles below settle_tolerance that make it steady (>= 1).
         window_s: measured window at the end of a dwell, s (> 0; whole cycles, at least one).
+        spectrum_window_s: window at the end of a dwell whose spectrum classifies the
+            response (spectrum.classify_response), s (> 0; whole cycles, at most the
+            dwell's second half, which keeps the change of frequency out).
     """
 
     freq_tolerance: float = 1e-3
@@ -57,9 +61,11 @@ class AnalysisSettings:
     settle_tolerance: float = 1e-3
     settle_cycles: int = 3
     window_s: float = 3.0
+    spectrum_window_s: float = 10.0
 
     def __post_init__(self):
-        for name in ('freq_tolerance', 'amplitude_tolerance', 'harmonic_tolerance', 'settle_tolerance', 'window_s'):
+        for name in ('freq_tolerance', 'amplitude_tolerance', 'harmonic_tolerance', 'settle_tolerance', 'window_s',
+                     'spectrum_window_s'):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or isinstance(value, bool):
                 raise ParameterError(name, value, 'must be a number > 0')
@@ -86,6 +92,8 @@ class DwellResult:
             amplitude within the measured window (0 for a response periodic at the excitation
             period; the sampled on-off law can sustain a slower component near the body mode).
         ride: ride metrics over the measured window (RideSummary).
+        response: what the response is over the dwell's last spectrum_window_s
+            (spectrum.ResponseClass; None where too few samples).
     """
 
     measurement: DwellMeasurement
@@ -97,6 +105,7 @@ class DwellResult:
     steady_after_s: float
     cycle_variation: float
     ride: RideSummary
+    response: ResponseClass | None = None
 
     @property
     def freq_hz(self) -> float:
@@ -433,10 +442,15 @@ class LiveAnalyzer:
         in_window = [c.body_amplitude_m for c in seg.cycles if c.start_s >= seg.end_s - window - 1e-9]
         variation = (float(np.max(np.abs(np.diff(in_window)) / np.asarray(in_window[1:])))
                      if len(in_window) >= 2 else math.nan)
+        span = self._state.between(spectrum_start_s(seg.start_s, seg.end_s, s.spectrum_window_s), seg.end_s)
+        try:
+            response = classify_response(span[:, 0], span[:, 2], span[:, 2] - span[:, 1], freq_hz)
+        except ValueError:
+            response = None
         return DwellResult(measurement=measurement, start_s=seg.start_s, end_s=seg.end_s, cycles=len(seg.cycles),
                            road_amplitude_m=seg.road_amplitude_m, steady=steady,
                            steady_after_s=(seg.steady_from_s - seg.start_s) if steady else math.nan,
-                           cycle_variation=variation, ride=ride)
+                           cycle_variation=variation, ride=ride, response=response)
 
     def poll(self, final: bool = False) -> list[DwellResult]:
         """Dwells completed (and covered by the plant's states and signals) since the last call.
@@ -479,7 +493,8 @@ class LiveAnalyzer:
         """Drop samples no dwell can need any more (bounded memory on long runs)."""
         keep_from = math.inf
         for seg in self._closed + ([self._segment] if self._segment.cycles else []):
-            keep_from = min(keep_from, seg.end_s - self.settings.window_s - 2.0 * seg.period_s,
+            keep_from = min(keep_from, seg.end_s - max(self.settings.window_s, self.settings.spectrum_window_s)
+                            - 2.0 * seg.period_s,
                             seg.cycles[min(seg.body_done, len(seg.cycles) - 1)].start_s)
         if math.isinf(keep_from):
             keep_from = self._maxima[-1] if self._maxima else self._road.last_time_s - 1.0
