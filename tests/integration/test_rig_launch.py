@@ -2,12 +2,14 @@
 
 import csv
 import json
+import math
 import subprocess
 import sys
 
 import numpy as np
 import pytest
 
+from skyhook_analysis.live.spectrum import RESPONSE_CLASSES
 from skyhook_analysis.live.transmissibility import measure_dwell
 from skyhook_analysis.numerics.replica import setup_from_parameters
 from skyhook_bringup.node_processes import NodeProcess
@@ -84,6 +86,30 @@ def test_live_transmissibility_agrees_with_the_offline_discretized_model(paper_r
     assert analysis['configuration']['source'] == 'nodes'
     assert analysis['configuration']['parameters']['controller']['tau_s'] == 0.01
     assert 'skyhook_analysis/analysis_node' in result.stderr and 'averaging' in result.stderr
+
+
+def test_the_report_splits_the_gap_and_reruns_the_loop_at_faster_control_rates(paper_run):
+    out, result, analysis = paper_run
+    dwells = analysis['dwells']
+    assert analysis['control_rate']['divisors'] == [1, 2, 4, 10]
+    for d in dwells:
+        assert d['gap_transport_peak'] == 0.0 and d['gap_transport_h1'] == 0.0
+        product = math.prod(1.0 + d[f'gap_{part}_h1'] for part in ('transport', 'sampling', 'method'))
+        assert product == pytest.approx(d['harmonic_ratio'] / d['averaging_ratio'], rel=1e-9)
+        # the compiled loop at the rig's own period is the replica, hence the live run, to the bit
+        assert d['rate_h1_harmonic_ratio'] == d['harmonic_ratio'] and d['rate_h1_peak_ratio'] == d['peak_ratio']
+        assert d['response_class'] in RESPONSE_CLASSES and d['rate_h10_class'] in RESPONSE_CLASSES
+    low, wheel_hop = dwells[0], dwells[-1]                      # 1.25 Hz, 11 Hz
+    assert low['response_class'] == 'periodic'
+    assert wheel_hop['response_class'] != 'periodic'            # the 1 ms sampled law's slow component
+    sampling = [abs(wheel_hop[f'rate_h{n}_harmonic_ratio'] / wheel_hop['offline_harmonic_ratio'] - 1.0)
+                for n in (1, 2, 4, 10)]
+    assert sampling == sorted(sampling, reverse=True) and sampling[-1] < 0.3 * sampling[0], sampling
+    for name in ('gaps.png', 'control_rate.png'):
+        assert (out / name).stat().st_size > 10_000
+    report = (out / 'report.md').read_text()
+    assert '## The gap to averaging, decomposed' in report and '## Control-rate study' in report
+    assert 'sampling' in result.stderr and wheel_hop['response_class'] in result.stderr
 
 
 def test_each_dwell_crosses_the_topic_and_lands_in_the_bag(paper_run):

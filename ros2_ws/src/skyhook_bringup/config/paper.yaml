@@ -43,3 +43,5 @@ analysis:
     window_s: 3.0                 # measured window at the end of each dwell (whole cycles)
     settle_tolerance: 0.001       # cycle-to-cycle body amplitude change that counts as steady
     settle_cycles: 3
+    spectrum_window_s: 10.0       # window at the end of each dwell whose spectrum classifies the response
+    control_rate_divisors: [2, 4, 10]   # the report re-runs the loop offline at h/2, h/4, h/10

@@ -11,6 +11,8 @@ rig.launch.py` starts the same nodes from the same file on a full ROS install.
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import os
 import shutil
 import sys
@@ -263,17 +265,26 @@ def _check_processes(processes, recorder_lost: bool) -> bool:
 
 
 def print_summary(analysis_json: Path, stream=sys.stderr) -> None:
-    """The per-dwell table of the analysis node's results, on the terminal."""
-    import json
+    """The per-dwell table of the analysis node's results, on the terminal.
+
+    Besides the measures: live against averaging split into transport (live vs replica),
+    sampling (replica vs DDE) and method (DDE vs averaging), on the first harmonic, and
+    the response's class.
+    """
     document = json.loads(analysis_json.read_text(encoding='utf-8'))
+
+    def pct(value):
+        return f'{100 * value:+7.2f}%' if isinstance(value, (int, float)) and math.isfinite(value) else f'{"n/a":>8}'
+
     print(f'\n{document["label"]}', file=stream)
-    print(f'{"f (Hz)":>9} {"peak":>9} {"1st harm":>9} {"replica":>9} {"DDE max":>9} {"averaging":>9} {"vs avg":>8} '
-          f'{"passive":>9} {"steady":>6}', file=stream)
+    print(f'{"f (Hz)":>9} {"peak":>9} {"1st harm":>9} {"replica":>9} {"DDE":>9} {"averaging":>9} {"vs avg":>8} '
+          f'{"transp.":>8} {"sampling":>8} {"method":>8} {"steady":>6}  response', file=stream)
     for r in document['dwells']:
-        print(f'{r["freq_hz"]:9.4f} {r["peak_ratio"]:9.5f} {r["harmonic_ratio"]:9.5f} {r["replica_peak_ratio"]:9.5f} '
-              f'{r["offline_max_ratio"]:9.5f} '
-              f'{r["averaging_ratio"]:9.5f} {100 * r["harmonic_vs_averaging"]:+7.2f}% '
-              f'{r["passive_exact_ratio"]:9.5f} {"yes" if r["steady"] else "no":>6}', file=stream)
+        print(f'{r["freq_hz"]:9.4f} {r["peak_ratio"]:9.5f} {r["harmonic_ratio"]:9.5f} '
+              f'{r["replica_harmonic_ratio"]:9.5f} {r["offline_harmonic_ratio"]:9.5f} {r["averaging_ratio"]:9.5f} '
+              f'{pct(r["harmonic_vs_averaging"])} {pct(r.get("gap_transport_h1"))} {pct(r.get("gap_sampling_h1"))} '
+              f'{pct(r.get("gap_method_h1"))} {"yes" if r["steady"] else "no":>6}  '
+              f'{r.get("response_class") or "n/a"}', file=stream)
     for warning in document.get('warnings', []):
         print(f'warning: {warning}', file=stream)
     ride = document['ride']

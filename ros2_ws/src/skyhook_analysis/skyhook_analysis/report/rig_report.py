@@ -1,13 +1,15 @@
 """The analysis node's report: per-dwell table, plots, ride metrics and the run's configuration.
 
 Every measured dwell is set against four references: the offline replica of the same
-discretized loop (discrete_rig on the road node's profile, measured over the same
+discretized loop (replica.simulate on the road node's profile, measured over the same
 window: a lockstep run must match it exactly), the first-order averaging prediction for
 the delay model that ran (with its stability), the offline numerics of the
 continuous-time delayed system (dde.simulate_dde_batch, the role dde23 plays in the
 paper) at the same frequencies, and the exact response of the passive car with the
-plant's passive_zeta. Written as report.md with transmissibility.png, transmissibility.csv
-and analysis.json.
+plant's passive_zeta. The gap between live and averaging is split into transport,
+sampling and method; the control-rate study re-runs the loop at shorter periods.
+Written as report.md with transmissibility.png, gaps.png, control_rate.png,
+transmissibility.csv and analysis.json.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from skyhook_analysis.report.control_rate import control_rate_study, gap_columns, rate_label
 from skyhook_analysis.report.rig_configuration import (
     Predictions,
     RigConfiguration,
@@ -43,23 +46,31 @@ def offline_numerics(config: RigConfiguration, freqs_hz, road_amplitude_m: float
     return result
 
 
-def offline_replica(config: RigConfiguration, results):
-    """Replica measurements [(peak, first harmonic)] of each dwell, or None without the road's parameters.
-
-    Runs discrete_rig with the plant's and controller's parameters on the road node's
-    profile up to the last measured window and measures each dwell's window there.
-    """
+def _replica_inputs(config: RigConfiguration):
+    """(RigSetup, road profile, initial state, road sample period s) of the run, or None without the road."""
     road = config.parameters.get('road')
-    if not results or not road or configuration_problem(config):
+    if not road or configuration_problem(config):
         return None
-    from skyhook_analysis.live.transmissibility import measure_dwell
     from skyhook_analysis.numerics.replica import setup_from_parameters
     from skyhook_plant.road import profile_from_parameters
     setup = setup_from_parameters({**config.plant, **(config.controller or {})})
-    profile = profile_from_parameters(road)
+    return (setup, profile_from_parameters(road), tuple(config.plant.get('initial_state', (0.0,) * 4)),
+            float(road.get('sample_period_s', setup.plant.period_s)))
+
+
+def offline_replica(config: RigConfiguration, results):
+    """Replica measurements [(peak, first harmonic)] of each dwell, or None without the road's parameters.
+
+    Runs the replica (the live plant's and controller's own code) on the road node's
+    profile up to the last measured window and measures each dwell's window there.
+    """
+    inputs = _replica_inputs(config)
+    if not results or inputs is None:
+        return None
+    from skyhook_analysis.live.transmissibility import measure_dwell
+    setup, profile, initial_state, sample_period_s = inputs
     end_s = min(max(d.measurement.window_end_s for d, _ in results) + setup.plant.period_s, profile.duration_s)
-    sim = setup.simulate(profile, end_s, initial_state=tuple(config.plant.get('initial_state', (0.0,) * 4)),
-                         road_sample_period_s=float(road.get('sample_period_s', setup.plant.period_s)))
+    sim = setup.simulate(profile, end_s, initial_state=initial_state, road_sample_period_s=sample_period_s)
     road_x, _ = profile.sample(sim.t_s)
     out = []
     for dwell, _ in results:
@@ -68,6 +79,16 @@ def offline_replica(config: RigConfiguration, results):
                           m.window_end_s - m.window_start_s)
         out.append((r.peak_ratio, r.harmonic_ratio))
     return out
+
+
+def offline_control_rates(config: RigConfiguration, results, divisors, spectrum_window_s: float):
+    """The control-rate study (control_rate.control_rate_study) of the run, or None without the road."""
+    inputs = _replica_inputs(config)
+    if not results or inputs is None or config.passive:
+        return None
+    setup, profile, initial_state, sample_period_s = inputs
+    return control_rate_study(setup, profile, [d for d, _ in results], divisors, spectrum_window_s,
+                              initial_state, sample_period_s)
 
 
 def _reference(what: str, compute, notes: list, *args):
@@ -97,8 +118,9 @@ def run_warnings(node_status: dict) -> list[str]:
 
 
 def write_report(out: Path, config: RigConfiguration, results, ride, delay, settings, offline_reference=True,
-                 received=None, rejected: int = 0, node_status: dict | None = None, repeated=None) -> Path:
-    """Write report.md, transmissibility.csv, transmissibility.png and analysis.json into `out`.
+                 received=None, rejected: int = 0, node_status: dict | None = None, repeated=None,
+                 control_rate_divisors=()) -> Path:
+    """Write report.md, transmissibility.csv, the plots and analysis.json into `out`.
 
     Args:
         out: output folder (created).
@@ -107,10 +129,11 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
         ride: RideSummary over the whole run.
         delay: DelayMeter (realized delay).
         settings: the AnalysisSettings used.
-        offline_reference: also run the offline numerics at the measured frequencies.
+        offline_reference: also run the offline references (replica, DDE, control rates).
         received, rejected: message counts per topic, rejected messages.
         repeated: messages per topic that came again unchanged (same stamp and values) and were skipped.
         node_status: the plant's and controller's last diagnostics {status name: {key: value}}.
+        control_rate_divisors: the control-rate study's divisors of h (empty: no study).
     Returns:
         The report's path.
     """
@@ -122,30 +145,40 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
     notes = []
     dde = _reference('offline numerics (DDE)', offline_numerics, notes, config, freqs, b) if offline_reference else None
     replica = _reference('offline replica', offline_replica, notes, config, results) if offline_reference else None
+    study = (_reference('control-rate study', offline_control_rates, notes, config, results, control_rate_divisors,
+                        settings.spectrum_window_s) if offline_reference and control_rate_divisors else None)
     rows = []
     for i, (dwell, prediction) in enumerate(results):
         m = dwell.measurement
         dde_max = float(dde.transmissibility_max[i]) if dde is not None else math.nan
         dde_h1 = float(dde.transmissibility_h1[i]) if dde is not None else math.nan
         replica_peak, replica_h1 = replica[i] if replica is not None else (math.nan, math.nan)
-        rows.append(dwell_comparison(dwell, prediction) | {
+        response = dwell.response.as_dict() if dwell.response else {'class': ''}
+        row = dwell_comparison(dwell, prediction) | {
             'replica_peak_ratio': replica_peak, 'replica_harmonic_ratio': replica_h1,
             'peak_vs_replica': relative_difference(m.peak_ratio, replica_peak),
             'harmonic_vs_replica': relative_difference(m.harmonic_ratio, replica_h1),
             'offline_max_ratio': dde_max, 'offline_harmonic_ratio': dde_h1,
             'peak_vs_offline': relative_difference(m.peak_ratio, dde_max),
             'harmonic_vs_offline': relative_difference(m.harmonic_ratio, dde_h1),
-        })
+        } | {f'response_{k}' if k != 'class' else 'response_class': v for k, v in response.items()}
+        rows.append(row | gap_columns(row) | (study.columns(i) if study else {}))
     if rows:
         with open(out / 'transmissibility.csv', 'w', newline='', encoding='utf-8') as handle:
-            writer = csv.DictWriter(handle, fieldnames=list(rows[0]) + ['delay_model'])
+            writer = csv.DictWriter(handle, fieldnames=list(rows[0]) + ['delay_model'], restval='')
             writer.writeheader()
             for row in rows:
                 writer.writerow({k: (f'{v:.12g}' if isinstance(v, float) else v) for k, v in row.items()}
                                 | {'delay_model': label})
     _plot(out / 'transmissibility.png', config, rows, label)
+    if rows:
+        _plot_gaps(out / 'gaps.png', config, rows, label)
+    if study:
+        _plot_control_rates(out / 'control_rate.png', config, rows, study, label)
     (out / 'analysis.json').write_text(json.dumps({
         'configuration': json.loads(config.to_json()), 'label': label, 'dwells': rows,
+        'control_rate': ({'divisors': [r.divisor for r in study.runs], 'periods_s': [r.period_s for r in study.runs]}
+                         if study else None),
         'ride': dict(zip(ride.FIELDS, ride.as_tuple())),
         'delay': {'configured_s': config.tau_s, 'effective_s': config.effective_tau_s,
                   'realized_s': delay.realized_delay_s, 'spread_s': delay.spread_s,
@@ -161,33 +194,37 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
               f'last {settings.window_s:g} s of whole cycles once steady (body amplitude changing by less than '
               f'{settings.settle_tolerance:g} from cycle to cycle, {settings.settle_cycles} cycles in a row): '
               'the paper\'s peak measure ((max - min) / 2 of x2 over that of the road) and the first harmonic. '
-              'Replica: the same discretized loop simulated offline (discrete_rig), measured over the same window; '
-              'DDE: the continuous-time delayed system integrated offline to its periodic steady state at the same '
-              'frequency (its max measure); averaging: the first-order averaging prediction for the model that ran, '
-              'with the stability of its slow flow.', '',
-              '| f (Hz) | peak | first harmonic | steady (cycle-to-cycle) | replica peak | vs replica | DDE max '
-              '| peak vs DDE | averaging | h1 vs averaging | averaging stability (max Re, 1/s) | passive exact '
-              '| h1 vs passive | Wk rms (m/s2) |',
-              '|---:|---:|---:|:---:|---:|---:|---:|---:|---:|---:|:---|---:|---:|---:|']
-    for r in rows:
+              'Replica: the same discretized loop simulated offline (the live plant\'s and controller\'s code), '
+              'measured over the same window; DDE: the continuous-time delayed system integrated offline to its '
+              'periodic steady state at the same frequency; averaging: the first-order averaging prediction for the '
+              'model that ran, with the stability of its slow flow. Response: what the body does over the dwell\'s '
+              f'last {settings.spectrum_window_s:g} s once the excitation\'s harmonics are removed (the strongest '
+              'remaining component and its size against the first harmonic).', '',
+              '| f (Hz) | peak | first harmonic | steady (cycle-to-cycle) | response | replica peak | DDE max '
+              '| DDE first harmonic | averaging | averaging stability (max Re, 1/s) | passive exact | Wk rms (m/s2) |',
+              '|---:|---:|---:|:---:|:---|---:|---:|---:|---:|:---|---:|---:|']
+    for r, (dwell, _) in zip(rows, results):
         stability = ('n/a' if r['averaging_stable'] is None else
                      f'{"stable" if r["averaging_stable"] else "UNSTABLE"} ({r["averaging_max_real_per_s"]:.3g})')
         lines.append(
             f'| {r["freq_hz"]:.4f} | {r["peak_ratio"]:.5f} | {r["harmonic_ratio"]:.5f} | '
-            f'{"yes" if r["steady"] else "no"} ({_pct(r["cycle_variation"], 2)}) | {r["replica_peak_ratio"]:.5f} | '
-            f'{_diff(r["peak_vs_replica"])} | {r["offline_max_ratio"]:.5f} | {_pct(r["peak_vs_offline"])} | '
-            f'{r["averaging_ratio"]:.5f} | {_pct(r["harmonic_vs_averaging"])} | {stability} | '
-            f'{r["passive_exact_ratio"]:.5f} | {_pct(r["harmonic_vs_passive"], 1)} | '
-            f'{r["weighted_body_accel_rms_mps2"]:.4g} |')
+            f'{"yes" if r["steady"] else "no"} ({_pct(r["cycle_variation"], 2)}) | '
+            f'{dwell.response.describe() if dwell.response else "n/a"} | {r["replica_peak_ratio"]:.5f} | '
+            f'{r["offline_max_ratio"]:.5f} | {r["offline_harmonic_ratio"]:.5f} | {r["averaging_ratio"]:.5f} | '
+            f'{stability} | {r["passive_exact_ratio"]:.5f} | {r["weighted_body_accel_rms_mps2"]:.4g} |')
     if not rows:
         lines.append('\nNo stationary harmonic dwell was found in the road signal.')
     lines += [''] + notes if notes else []
     if any(not r['steady'] for r in rows):
         lines += ['', 'Not steady: the body\'s first-harmonic amplitude still changed by more than '
                       f'{settings.settle_tolerance:g} from one cycle to the next (largest change in the window in '
-                      'brackets); the dwell was measured over its last cycles anyway. Either a longer dwell is '
-                      'needed, or the response is not periodic at the excitation period: the sampled on-off law '
-                      'can sustain a slow oscillation near the body mode.']
+                      'brackets); the dwell was measured over its last cycles anyway. The response column says '
+                      'why: a transient still settling, or a response that is not periodic at the excitation '
+                      'period (the sampled on-off law can sustain a slow oscillation near the body mode).']
+    if rows:
+        lines += _gap_lines(rows)
+    if study:
+        lines += _control_rate_lines(rows, study)
     lines += ['', '## Ride metrics over the whole run', '',
               '| duration (s) | Wk-weighted rms body acceleration (m/s2) | rms body acceleration (m/s2) '
               '| rms suspension stroke (m) | rms dynamic tyre load / static load |',
@@ -204,6 +241,50 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
     report = out / 'report.md'
     report.write_text('\n'.join(lines) + '\n', encoding='utf-8')
     return report
+
+
+def _gap_lines(rows) -> list[str]:
+    lines = ['', '## The gap to averaging, decomposed', '', '![gaps](gaps.png)', '',
+             'Live against averaging in three factors, each a relative difference: transport (live against the '
+             'replica of the same discretized loop: what ROS did; 0 in lockstep), sampling (the replica at the '
+             'rig\'s control period against the continuous-time DDE: what the controller\'s sampling did) and '
+             'method (the DDE against first-order averaging: what averaging leaves out). (1 + each) multiply to '
+             'live / averaging.', '',
+             '| f (Hz) | live vs averaging (first harmonic) | transport peak | transport first harmonic '
+             '| sampling peak | sampling first harmonic | method peak | method first harmonic |',
+             '|---:|---:|---:|---:|---:|---:|---:|---:|']
+    for r in rows:
+        lines.append(f'| {r["freq_hz"]:.4f} | {_pct(r["harmonic_vs_averaging"])} | {_diff(r["gap_transport_peak"])} | '
+                     f'{_diff(r["gap_transport_h1"])} | {_pct(r["gap_sampling_peak"])} | '
+                     f'{_pct(r["gap_sampling_h1"])} | {_pct(r["gap_method_peak"])} | {_pct(r["gap_method_h1"])} |')
+    return lines
+
+
+def _control_rate_lines(rows, study) -> list[str]:
+    runs = study.runs
+    lines = ['', '## Control-rate study', '', '![control rate](control_rate.png)', '',
+             'The same run (road, vehicle, law, delay model, tau) re-run offline with the plant and the controller '
+             'at shorter control periods (the compiled loop, equal to the replica at h); first harmonic and response '
+             'class of each dwell over the same windows, against the continuous-time DDE.', '',
+             '| f (Hz) | ' + ' | '.join(rate_label(r.period_s, r.divisor) for r in runs)
+             + ' | DDE | periodic from h = |',
+             '|---:|' + '---:|' * len(runs) + '---:|---:|']
+    for r in rows:
+        cells = [f'{r[f"rate_h{run.divisor}_harmonic_ratio"]:.5f} {_class_mark(r[f"rate_h{run.divisor}_class"])}'
+                 for run in runs]
+        slowest = r['slowest_periodic_period_s']
+        lines.append(f'| {r["freq_hz"]:.4f} | ' + ' | '.join(cells) + f' | {r["offline_harmonic_ratio"]:.5f} | '
+                     + (f'{slowest * 1e3:g} ms' if math.isfinite(slowest) else 'none tried') + ' |')
+    lines += ['', 'Classes: P periodic, S subharmonic, Q quasi-periodic, G growing, T settling (a transient); '
+                  '"periodic from h =": the longest control period tried at which the dwell is periodic.']
+    return lines
+
+
+_CLASS_MARKS = {'periodic': 'P', 'subharmonic': 'S', 'quasi_periodic': 'Q', 'growing': 'G', 'settling': 'T'}
+
+
+def _class_mark(kind: str) -> str:
+    return _CLASS_MARKS.get(kind, '?')
 
 
 def _json_value(value):
@@ -249,12 +330,16 @@ def _configuration_lines(config: RigConfiguration, delay) -> list[str]:
     return lines
 
 
-def _plot(path: Path, config: RigConfiguration, rows, label: str) -> None:
+def _figure():
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
+    return plt
 
-    fig, (ax_t, ax_d) = plt.subplots(2, 1, figsize=(9, 9), gridspec_kw={'height_ratios': [3, 1.4]}, sharex=True)
+
+def _plot(path: Path, config: RigConfiguration, rows, label: str) -> None:
+    plt = _figure()
+    fig, ax_t = plt.subplots(figsize=(9, 6.5))
     freqs = np.array([r['freq_hz'] for r in rows]) if rows else np.array([0.5, 20.0])
     f_line = np.geomspace(max(0.2, freqs.min() / 1.5), freqs.max() * 1.3, 160)
     if config.known and not configuration_problem(config):
@@ -266,11 +351,11 @@ def _plot(path: Path, config: RigConfiguration, rows, label: str) -> None:
             ax_t.loglog(f_line, predictions.curve(f_line), '--', color='tab:green', lw=1.2,
                         label='averaging method (first order)')
     if rows:
-        ax_t.loglog(freqs, [r['offline_max_ratio'] for r in rows], 's', mfc='none', color='tab:gray', ms=7,
-                    label='offline numerics, continuous-time delayed system (DDE), max')
-        if any(math.isfinite(r['replica_peak_ratio']) for r in rows):
-            ax_t.loglog(freqs, [r['replica_peak_ratio'] for r in rows], '-', color='tab:red', lw=0.8, alpha=0.5,
-                        label='offline replica of the discretized loop, peak')
+        ax_t.loglog(freqs, [r['offline_harmonic_ratio'] for r in rows], 's', mfc='none', color='tab:gray', ms=7,
+                    label='continuous-time delayed system (DDE), first harmonic')
+        if any(math.isfinite(r['replica_harmonic_ratio']) for r in rows):
+            ax_t.loglog(freqs, [r['replica_harmonic_ratio'] for r in rows], '-', color='tab:red', lw=0.8, alpha=0.5,
+                        label='offline replica of the discretized loop, first harmonic')
         ax_t.loglog(freqs, [r['peak_ratio'] for r in rows], 'o', mfc='none', color='tab:red',
                     label='live rig: peak (paper measure)')
         ax_t.loglog(freqs, [r['harmonic_ratio'] for r in rows], 'x', color='tab:blue', label='live rig: first harmonic')
@@ -278,21 +363,56 @@ def _plot(path: Path, config: RigConfiguration, rows, label: str) -> None:
         if unstable:
             ax_t.loglog([r['freq_hz'] for r in unstable], [r['averaging_ratio'] for r in unstable], 'v', color='m',
                         label='averaging: unstable steady state')
-        ax_d.semilogx(freqs, [100 * r['harmonic_vs_averaging'] for r in rows], 'x-', color='tab:green',
-                      label='first harmonic vs averaging')
-        ax_d.semilogx(freqs, [100 * r['peak_vs_offline'] for r in rows], 'o-', mfc='none', color='tab:gray',
-                      label='peak vs DDE (continuous time)')
-        ax_d.semilogx(freqs, [100 * r['peak_vs_replica'] for r in rows], '.-', color='tab:red',
-                      label='peak vs replica (same discretized loop)')
+    ax_t.set_xlabel('excitation frequency (found from the road), Hz')
     ax_t.set_ylabel('body transmissibility |x2| / b')
     ax_t.set_title(f'skyhook rig, live analysis: {label}\nh = {config.period_s:g} s', fontsize=10)
     ax_t.grid(True, which='both', alpha=0.3)
     ax_t.legend(fontsize=8)
-    ax_d.axhline(0.0, color='k', lw=0.6)
-    ax_d.set_xlabel('excitation frequency (found from the road), Hz')
-    ax_d.set_ylabel('live - reference, %')
-    ax_d.grid(True, which='both', alpha=0.3)
-    ax_d.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _plot_gaps(path: Path, config: RigConfiguration, rows, label: str) -> None:
+    plt = _figure()
+    fig, ax = plt.subplots(figsize=(9, 4.8))
+    freqs = [r['freq_hz'] for r in rows]
+    for key, colour, name in (('transport', 'tab:blue', 'transport: live vs replica'),
+                              ('sampling', 'tab:red', f'sampling: replica (h = {config.period_s:g} s) vs DDE'),
+                              ('method', 'tab:green', 'method: DDE vs averaging')):
+        ax.semilogx(freqs, [100 * r[f'gap_{key}_h1'] for r in rows], 'x-', color=colour,
+                    label=f'{name}, first harmonic')
+        ax.semilogx(freqs, [100 * r[f'gap_{key}_peak'] for r in rows], 'o--', mfc='none', color=colour, lw=0.8,
+                    label=f'{name}, peak')
+    ax.axhline(0.0, color='k', lw=0.6)
+    ax.set_xlabel('excitation frequency, Hz')
+    ax.set_ylabel('relative difference, %')
+    ax.set_title(f'live against averaging, decomposed: {label}', fontsize=10)
+    ax.grid(True, which='both', alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _plot_control_rates(path: Path, config: RigConfiguration, rows, study, label: str) -> None:
+    plt = _figure()
+    fig, ax = plt.subplots(figsize=(9, 6))
+    freqs = np.array([r['freq_hz'] for r in rows])
+    colours = plt.cm.viridis(np.linspace(0.0, 0.85, len(study.runs)))
+    for run, colour in zip(study.runs, colours):
+        values = [r[f'rate_h{run.divisor}_harmonic_ratio'] for r in rows]
+        ax.loglog(freqs, values, '.-', color=colour, lw=1,
+                  label=f'discretized loop, {rate_label(run.period_s, run.divisor)}')
+        periodic = [i for i, r in enumerate(rows) if r[f'rate_h{run.divisor}_class'] == 'periodic']
+        ax.loglog(freqs[periodic], np.asarray(values)[periodic], 'o', mfc='none', color=colour, ms=7)
+    ax.loglog(freqs, [r['offline_harmonic_ratio'] for r in rows], 's', mfc='none', color='k', ms=8,
+              label='continuous-time delayed system (DDE)')
+    ax.set_xlabel('excitation frequency, Hz')
+    ax.set_ylabel('body transmissibility, first harmonic')
+    ax.set_title(f'control-rate study: {label} (circles: periodic response)', fontsize=10)
+    ax.grid(True, which='both', alpha=0.3)
+    ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
