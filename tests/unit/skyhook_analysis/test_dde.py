@@ -199,6 +199,8 @@ def test_floquet_multipliers_of_the_passive_car_are_exp_of_its_eigenvalues():
         expected = np.sort(np.abs(np.exp(lam / f)))[::-1]
         np.testing.assert_allclose(np.abs(res.multipliers[i, :4]), expected, rtol=1e-5)
     assert np.all(res.stable)
+    np.testing.assert_allclose(res.max_modulus_half_step, res.max_modulus, rtol=1e-5)
+    assert np.all(res.converged) and list(res.orbit_source) == ['passive', 'passive']
 
 
 def test_floquet_of_the_skyhook_response_is_stable_where_it_settles():

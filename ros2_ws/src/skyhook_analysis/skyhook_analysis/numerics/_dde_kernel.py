@@ -716,11 +716,6 @@ def advance(car, cfg, X, hx, hd, k, st, n_steps):
     return k
 
 
-#: History components the delayed values read: (buffer, component) = velocities v1, v2
-#: and their derivatives a1, a2; the current point adds the positions x1, x2.
-_HIST = ((0, 1), (0, 3), (1, 1), (1, 3))
-
-
 @nb.njit(cache=True)
 def _map_state(hx, hd, k, out):
     L = hx.shape[0]
@@ -735,8 +730,7 @@ def _map_state(hx, hd, k, out):
 
 
 @nb.njit(cache=True)
-def set_map_state(hx, hd, k, st, z):
-    """Write a map state z (see period_map_columns) into the buffers at index k."""
+def _write_map_state(hx, hd, k, z):
     L = hx.shape[0]
     for lag in range(L):
         slot = (k - L + 1 + lag) % L
@@ -748,10 +742,26 @@ def set_map_state(hx, hd, k, st, z):
         hd[slot, 2] = hx[slot, 3]
     hx[k % L, 0] = z[4 * L]
     hx[k % L, 2] = z[4 * L + 1]
-    X = hx[k % L]
-    st[0] = FREE
-    st[1] = _sign(X[3])
-    st[2] = _sign(X[3] - X[1])
+
+
+@nb.njit(cache=True, inline='always')
+def _keep_sides(hx, k, st):
+    """Free motion: the recorded sides are the current state's; sliding keeps its mode."""
+    if st[0] == FREE:
+        X = hx[k % hx.shape[0]]
+        st[1] = _sign(X[3])
+        st[2] = _sign(X[3] - X[1])
+
+
+@nb.njit(cache=True)
+def set_map_state(hx, hd, k, st, z):
+    """Write a map state z (see period_map_images) into the buffers at index k.
+
+    The discrete state stays: a sliding mode is not reset to free motion (z is a nearby
+    state of the same orbit, so the same mode holds at the section).
+    """
+    _write_map_state(hx, hd, k, z)
+    _keep_sides(hx, k, st)
 
 
 @nb.njit(cache=True)
@@ -762,51 +772,50 @@ def map_state(hx, hd, k):
 
 
 @nb.njit(cache=True, parallel=True)
-def period_map_columns(car, cfg, hx, hd, k, st, eps):
-    """Finite-difference Jacobian of the period map on the discretized history.
+def period_map_images(car, cfg, hx, hd, k, st, zs):
+    """Images under the period map of the map states zs[j] (rows, in parallel).
 
     The map's state is what the future depends on: the velocities x1', x2' and their
     derivatives at the L grid points ending at index k (oldest first), then the current
-    positions x1, x2: 4 L + 2 numbers. eps: steps for (velocity, acceleration, position).
-    Returns (base image, Jacobian).
+    positions x1, x2: 4 L + 2 numbers. The discrete state (mode, recorded sides, logged
+    switching instants) is that of st for every row, with the sides of free motion
+    taken from the row's own state.
     """
     L = hx.shape[0]
     M = int(cfg[7])
-    n = 4 * L + 2
-    jac = np.empty((n, n))
-    base = np.empty(n)
-    for col in nb.prange(n + 1):
+    out = np.empty_like(zs)
+    for j in nb.prange(zs.shape[0]):
         hxc = hx.copy()
         hdc = hd.copy()
         stc = st.copy()
-        step_size = 1.0
-        if col < 4 * L:
-            lag = col // 4
-            comp = col % 4
-            slot = (k - L + 1 + lag) % L
-            if comp < 2:
-                step_size = eps[0]
-                hxc[slot, 1 + 2 * comp] += step_size
-            else:
-                step_size = eps[1]
-                hdc[slot, 1 + 2 * (comp - 2)] += step_size
-        elif col < n:
-            step_size = eps[2]
-            hxc[k % L, 2 * (col - 4 * L)] += step_size
+        _write_map_state(hxc, hdc, k, zs[j])
+        _keep_sides(hxc, k, stc)
         X = hxc[k % L].copy()
         k_end = advance(car, cfg, X, hxc, hdc, k, stc, M)
-        img = np.empty(n)
-        _map_state(hxc, hdc, k_end, img)
-        if col < n:
-            for r in range(n):
-                jac[r, col] = img[r] / step_size
-        else:
-            base[:] = img
-    for col in range(n):
-        if col < 4 * L:
-            step_size = eps[0] if col % 4 < 2 else eps[1]
-        else:
-            step_size = eps[2]
-        for r in range(n):
-            jac[r, col] = jac[r, col] - base[r] / step_size
-    return base, jac
+        _map_state(hxc, hdc, k_end, out[j])
+    return out
+
+
+@nb.njit(cache=True)
+def orbit_margins(car, cfg, hx, hd, k, st):
+    """Distance of the orbit from the switching surfaces at each grid point of a period.
+
+    Advances copies of the buffers over M steps from index k; margin[m] (at index k + m)
+    is min(|x2'|, |x2' - x1'|) / (b w) where the motion is free, 0 where it slides: a
+    section with a large margin has every small perturbation on the recorded sides.
+    """
+    L = hx.shape[0]
+    M = int(cfg[7])
+    b, w = cfg[6], cfg[5]
+    hxc = hx.copy()
+    hdc = hd.copy()
+    stc = st.copy()
+    margin = np.zeros(M)
+    kc = k
+    for m in range(M):
+        X = hxc[kc % L]
+        if stc[0] == FREE:
+            margin[m] = min(abs(X[3]), abs(X[3] - X[1])) / (b * w)
+        Xs = X.copy()
+        kc = advance(car, cfg, Xs, hxc, hdc, kc, stc, 1)
+    return margin

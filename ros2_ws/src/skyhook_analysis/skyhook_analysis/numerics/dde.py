@@ -22,8 +22,10 @@ amplitude of x2 at the excitation frequency; where the response is not periodic 
 transmissibilities are NaN and a message says so.
 
 `floquet_multipliers` linearizes the period map of the discretized delayed system about
-the settled periodic response (finite differences over the whole discretized history) and
-returns its eigenvalues, the Floquet multipliers: stability without averaging.
+the settled periodic response (finite differences over the whole discretized history,
+from a section where the orbit is far from the switching surfaces, the discrete mode kept)
+and returns its largest eigenvalues, the Floquet multipliers, at h and at h/2: stability
+without averaging, with its own convergence check.
 """
 
 from __future__ import annotations
@@ -322,14 +324,28 @@ def precompile() -> None:
                        DdeOptions(protocol='paper', duration_s=0.4, measure_s=0.2))
 
 
+#: Map dimension up to which the Jacobian is formed column by column and all its
+#: eigenvalues computed; above it, Arnoldi iteration (ARPACK) on Jacobian-vector
+#: products gives the largest multipliers, and GMRES the Newton steps.
+DENSE_MAX = 600
+#: Floquet verdict converged: |max |mu| at h - at h/2| <= FLOQUET_TOL max(1, |mu| at h/2).
+FLOQUET_TOL = 1e-2
+ORBIT_SOURCES = ('rest', 'passive', 'shooting', 'none')
+
+
 @dataclass
 class FloquetResult:
     """Floquet multipliers of the settled periodic responses (arrays over frequencies).
 
-    multipliers: (n, n_keep) complex, largest modulus first; max_modulus < 1 means the
-    periodic response is asymptotically stable. exponent_per_s = ln(max_modulus) / T is
-    comparable with the averaged slow flow's largest real eigenvalue part (1/s).
-    NaN where the response did not settle (no periodic orbit to linearize about).
+    multipliers: (n, n_keep) complex at the options' step h, largest modulus first;
+    max_modulus < 1 means the periodic response is asymptotically stable.
+    max_modulus_half_step: the same at h/2 (the orbit found again there); converged:
+    the two agree within FLOQUET_TOL (a verdict that is not converged is not to be
+    trusted). exponent_per_s = ln(max_modulus) / T is comparable with the averaged slow
+    flow's largest real eigenvalue part (1/s). orbit_source: where the orbit came from
+    ('rest' or 'passive' start settled, 'shooting' from the averaging prediction,
+    'none'). start: the simulation from `initial` at h (its fate: periodic, diverged).
+    NaN where no periodic orbit was found.
     """
 
     freqs_hz: np.ndarray
@@ -338,6 +354,11 @@ class FloquetResult:
     max_modulus: np.ndarray
     dimension: np.ndarray
     periodic: np.ndarray
+    max_modulus_half_step: np.ndarray
+    converged: np.ndarray
+    orbit_source: np.ndarray
+    step_s: np.ndarray
+    start: DdeResult
     messages: list = field(default_factory=list)
 
     @property
@@ -350,44 +371,129 @@ class FloquetResult:
 
     def as_columns(self) -> dict:
         cols = {'freq_hz': self.freqs_hz, 'max_modulus': self.max_modulus,
+                'max_modulus_half_step': self.max_modulus_half_step,
+                'converged': self.converged.astype(int),
                 'exponent_per_s': self.exponent_per_s, 'stable': self.stable.astype(int),
-                'periodic': self.periodic.astype(int), 'dimension': self.dimension}
+                'periodic': self.periodic.astype(int), 'orbit_source': self.orbit_source,
+                'dimension': self.dimension, 'step_s': self.step_s}
         for j in range(min(4, self.multipliers.shape[1])):
             cols[f'mu{j}_abs'] = np.abs(self.multipliers[:, j])
             cols[f'mu{j}_arg_rad'] = np.angle(self.multipliers[:, j])
         return cols
 
 
-def floquet_multipliers(params: QuarterCarParams, law: DamperLaw, freqs_hz,
-                        road_amplitude_m: float = 0.01, options: DdeOptions | None = None,
-                        n_keep: int = 6, relative_eps: float = 1e-6,
-                        newton_iterations: int = 8) -> FloquetResult:
-    """Floquet multipliers of the delayed system's periodic response, without averaging.
+class _PeriodMap:
+    """The period map of one discretized trajectory from grid index k, in scaled coordinates.
 
-    The periodic orbit is a fixed point of the period map of the discretized system
-    (state: the velocities and their derivatives at the grid points spanning one delay,
-    and the current positions). It is found by simulation ('steady' protocol) and, where
-    that does not settle (an unstable orbit, or a slowly settling one), by Newton's method
-    on the period map (shooting) started from the averaging prediction. The map's
-    Jacobian, by finite differences, gives the multipliers.
+    y = z / scale (velocities by b w, their derivatives by b w^2, positions by b), so that
+    one finite-difference step relative_eps fits every component; S^-1 J S has the
+    Jacobian's eigenvalues.
+    """
 
-    Args:
-        params, law, freqs_hz, road_amplitude_m: as simulate_dde_batch.
-        options: discretization (protocol and initial are overridden).
-        n_keep: multipliers kept per frequency.
-        relative_eps: finite-difference step relative to the state's scale.
-        newton_iterations: most Newton steps on the period map per frequency.
+    def __init__(self, car, cfg, hx, hd, k, st, b, relative_eps):
+        self.args = (car, cfg, hx, hd, k, st)
+        w = cfg[5]
+        L = hx.shape[0]
+        self.scale = np.concatenate([np.tile([w, w, w * w, w * w], L), [1.0, 1.0]]) * b
+        self.eps = relative_eps
+
+    def images(self, zs):
+        return kernel.period_map_images(*self.args, np.ascontiguousarray(zs))
+
+    def dense_jacobian(self, z, image):
+        steps = self.eps * self.scale
+        cols = self.images(z[None, :] + np.diag(steps))
+        return ((cols - image[None, :]) / self.scale[None, :]).T / self.eps
+
+    def operator(self, z, image):
+        from scipy.sparse.linalg import LinearOperator
+
+        def matvec(v):
+            v = np.asarray(v, dtype=float).ravel()
+            size = np.max(np.abs(v))
+            if size == 0.0:
+                return np.zeros_like(v)
+            img = self.images((z + (self.eps / size) * v * self.scale)[None, :])[0]
+            return (img - image) / self.scale * (size / self.eps)
+
+        return LinearOperator((z.size, z.size), matvec=matvec, dtype=float)
+
+
+def _largest_eigenvalues(pmap, z, image, n_keep):
+    """The n_keep largest-modulus eigenvalues of the period map's Jacobian at z."""
+    n = z.size
+    if n <= DENSE_MAX:
+        ev = np.linalg.eigvals(pmap.dense_jacobian(z, image))
+    else:
+        from scipy.sparse.linalg import ArpackNoConvergence, eigs
+        kk = min(n_keep, n - 2)
+        v0 = np.random.default_rng(0).standard_normal(n)
+        try:
+            ev = eigs(pmap.operator(z, image), k=kk, which='LM', v0=v0, ncv=min(n, max(2 * kk + 1, 40)),
+                      tol=1e-10, maxiter=200, return_eigenvectors=False)
+        except ArpackNoConvergence:
+            ev = np.linalg.eigvals(pmap.dense_jacobian(z, image))
+    return ev[np.argsort(-np.abs(ev))]
+
+
+def _newton_step(pmap, z, image, defect):
+    """Scaled Newton correction dy of the fixed-point equation P(z) = z."""
+    n = z.size
+    if n <= DENSE_MAX:
+        return np.linalg.solve(pmap.dense_jacobian(z, image) - np.eye(n), -defect)
+    from scipy.sparse.linalg import LinearOperator, gmres
+    op = pmap.operator(z, image)
+    shifted = LinearOperator((n, n), matvec=lambda v: op.matvec(v) - v, dtype=float)
+    dy, info = gmres(shifted, -defect, rtol=1e-8, atol=0.0, restart=50, maxiter=2)
+    if info < 0:
+        raise np.linalg.LinAlgError('gmres failed')
+    return dy
+
+
+def _section(car, cfg, hx, hd, k, st):
+    """Move the trajectory to the grid point of the period farthest from the switching surfaces.
+
+    At the section the mode and recorded sides must be those of every nearby state, or a
+    finite-difference perturbation would start on the wrong side of a surface; the
+    multipliers do not depend on where in the period the section lies.
+    """
+    margin = kernel.orbit_margins(car, cfg, hx, hd, k, st)
+    shift = int(np.argmax(margin))
+    if shift > 0 and margin[shift] > 0.0:
+        X = hx[k % hx.shape[0]].copy()
+        k = kernel.advance(car, cfg, X, hx, hd, k, st, shift)
+    return k
+
+
+def _floquet_at(params, law, freqs, b, base, n_keep, relative_eps, newton_iterations, initial, plan=None):
+    """Multipliers at one discretization; see floquet_multipliers.
+
+    plan: optional orbit source per frequency (a previous discretization's): only that
+    start is tried ('shooting': none; 'none': the frequency is skipped).
     """
     from skyhook_analysis.numerics.averaging import solve_steady_state
 
-    base = options or DdeOptions()
-    opts = DdeOptions(**{**base.__dict__, 'protocol': 'steady', 'initial': 'passive'})
-    freqs = validate_frequencies(freqs_hz)
-    b = validate_road_amplitude(road_amplitude_m)
-    sim = simulate_dde_batch(params, law, freqs, b, opts)
-    cfg, hxs, hds, sts, ks, ring = sim._final
-    todo = ~sim.periodic
-    if np.any(todo):
+    n = freqs.size
+    starts = ['rest', 'passive'] if initial == 'rest' else ['passive']
+    source = np.full(n, 'none', dtype=object)
+    skip = np.zeros(n, dtype=bool) if plan is None else plan == 'none'
+    finals = [None] * n
+    first = None
+    for start in starts:
+        todo = np.flatnonzero((source == 'none') & ~skip & (True if plan is None else plan == start))
+        if todo.size == 0:
+            break
+        opts = DdeOptions(**{**base.__dict__, 'protocol': 'steady', 'initial': start})
+        run = simulate_dde_batch(params, law, freqs[todo], b, opts)
+        if first is None:
+            first = run
+        cfg, hxs, hds, sts, ks, ring = run._final
+        for j, i in enumerate(todo):
+            if run.periodic[j]:
+                source[i] = start
+                finals[i] = (cfg[j], hxs[j, :ring[j]].copy(), hds[j, :ring[j]].copy(), sts[j].copy(), int(ks[j]))
+    todo = np.flatnonzero((source == 'none') & ~skip)
+    if todo.size:
         # Start the shooting from the averaged steady state (x = Re(Z exp(i w t))).
         avg = solve_steady_state(params, law, freqs[todo], b)
         z2 = avg.a2 * np.exp(1j * avg.theta2)
@@ -396,51 +502,108 @@ def floquet_multipliers(params: QuarterCarParams, law: DamperLaw, freqs_hz,
         phasors = np.stack([z2 - zr, 1j * w * (z2 - zr), z2, 1j * w * z2], axis=1)
         short = DdeOptions(**{**base.__dict__, 'protocol': 'paper', 'initial': 'rest',
                               'duration_s': 2.0 / freqs[todo].min(), 'measure_s': 0.5 / freqs[todo].max()})
-        start = simulate_dde_batch(params, law, freqs[todo], b, short, initial_phasors=phasors)
-        _, hx2, hd2, st2, k2, _ = start._final
-        hxs, hds, sts, ks = hxs.copy(), hds.copy(), sts.copy(), ks.copy()
-        hxs[todo], hds[todo], sts[todo], ks[todo] = hx2, hd2, st2, k2
+        run = simulate_dde_batch(params, law, freqs[todo], b, short, initial_phasors=phasors)
+        cfg, hxs, hds, sts, ks, ring = run._final
+        for j, i in enumerate(todo):
+            finals[i] = (cfg[j], hxs[j, :ring[j]].copy(), hds[j, :ring[j]].copy(), sts[j].copy(), int(ks[j]))
     car = car_tuple(params)
-    n = freqs.size
     mult = np.full((n, n_keep), np.nan, dtype=complex)
     dims = np.zeros(n, dtype=int)
     found = np.zeros(n, dtype=bool)
+    steps = np.zeros(n)
     messages = []
-    for i in range(n):
-        L = int(ring[i])
-        dims[i] = 4 * L + 2
-        w = cfg[i, 5]
-        eps = relative_eps * b * np.array([w, w * w, 1.0])
-        scale = np.concatenate([np.tile([w, w, w * w, w * w], L), [1.0, 1.0]]) * b
-        hx, hd, st, k = hxs[i, :L].copy(), hds[i, :L].copy(), sts[i].copy(), int(ks[i])
+    for i in np.flatnonzero(~skip):
+        cfg, hx, hd, st, k = finals[i]
+        dims[i] = 4 * hx.shape[0] + 2
+        steps[i] = cfg[4]
+        k = _section(car, cfg, hx, hd, k, st)
+        pmap = _PeriodMap(car, cfg, hx, hd, k, st, b, relative_eps)
         z = kernel.map_state(hx, hd, k)
-        jac = None
-        for _ in range(newton_iterations + 1):
-            image, jac = kernel.period_map_columns(car, cfg[i], hx, hd, k, st, eps)
-            if not (np.all(np.isfinite(jac)) and np.all(np.isfinite(image))):
-                jac = None
+        image = None
+        sizes = []
+        for it in range(newton_iterations + 1):
+            image = pmap.images(z[None, :])[0]
+            if not np.all(np.isfinite(image)):
                 break
-            defect = image - z
-            if np.max(np.abs(defect) / scale) < 1e-9:
+            defect = (image - z) / pmap.scale
+            sizes.append(np.max(np.abs(defect)))
+            if sizes[-1] < 1e-9:
                 found[i] = True
                 break
+            if it == newton_iterations or (it >= 2 and sizes[-1] > sizes[-2] > sizes[-3]):
+                # Out of iterations, or diverging twice in a row: no orbit near the start.
+                break
             try:
-                z = z - np.linalg.solve(jac - np.eye(z.size), defect)
+                z = z + _newton_step(pmap, z, image, defect) * pmap.scale
             except np.linalg.LinAlgError:
-                jac = None
                 break
             kernel.set_map_state(hx, hd, k, st, z)
-        if not found[i] or jac is None:
+        if not found[i]:
+            source[i] = 'none'
             messages.append(f'{freqs[i]:g} Hz: no periodic orbit found (simulation and '
                             f'shooting did not converge)')
             continue
-        ev = np.linalg.eigvals(jac)
-        ev = ev[np.argsort(-np.abs(ev))]
+        if source[i] == 'none':
+            source[i] = 'shooting'
+        ev = _largest_eigenvalues(pmap, z, image, n_keep)
         kk = min(n_keep, ev.size)
         mult[i, :kk] = ev[:kk]
-    return FloquetResult(freqs_hz=freqs, law=law, multipliers=mult,
-                         max_modulus=np.abs(mult[:, 0]), dimension=dims,
-                         periodic=found, messages=messages)
+    return mult, dims, found, source, steps, first, messages
+
+
+def floquet_multipliers(params: QuarterCarParams, law: DamperLaw, freqs_hz,
+                        road_amplitude_m: float = 0.01, options: DdeOptions | None = None,
+                        n_keep: int = 6, relative_eps: float = 1e-6,
+                        newton_iterations: int = 8, initial: str = 'passive',
+                        half_step: bool = True) -> FloquetResult:
+    """Floquet multipliers of the delayed system's periodic response, without averaging.
+
+    The periodic orbit is a fixed point of the period map of the discretized system
+    (state: the velocities and their derivatives at the grid points spanning one delay,
+    and the current positions; the discrete state, free or sliding and on which side,
+    is that of the orbit). It is found by simulation ('steady' protocol from `initial`;
+    from 'rest', the passive start is tried next) and, where that does not settle (an
+    unstable orbit, or a slowly settling one), by Newton's method on the period map
+    (shooting) started from the averaging prediction. The map is taken from the grid
+    point of the period farthest from the switching surfaces, so that no
+    finite-difference perturbation starts on the wrong side of one; its Jacobian
+    (finite differences) gives the multipliers. With half_step, the same again at h/2:
+    max_modulus_half_step and converged.
+
+    Args:
+        params, law, freqs_hz, road_amplitude_m: as simulate_dde_batch.
+        options: discretization (protocol and initial are overridden).
+        n_keep: multipliers kept per frequency.
+        relative_eps: finite-difference step relative to the state's scale.
+        newton_iterations: most Newton steps on the period map per frequency.
+        initial: 'passive' or 'rest': the start whose settled response is linearized.
+        half_step: also compute the largest modulus at h/2 (the convergence check).
+    Raises:
+        ParameterError: as simulate_dde_batch, or a bad `initial`.
+    """
+    base = options or DdeOptions()
+    if initial not in INITIAL_CONDITIONS:
+        raise ParameterError('initial', initial, f"must be one of {', '.join(INITIAL_CONDITIONS)}")
+    freqs = validate_frequencies(freqs_hz)
+    b = validate_road_amplitude(road_amplitude_m)
+    args = (n_keep, relative_eps, newton_iterations, initial)
+    mult, dims, found, source, steps, first, messages = _floquet_at(params, law, freqs, b, base, *args)
+    max_mod = np.abs(mult[:, 0])
+    half = np.full(freqs.size, np.nan)
+    if half_step:
+        halved = DdeOptions(**{**base.__dict__, 'max_step_s': base.max_step_s / 2.0,
+                               'min_steps_per_period': 2 * base.min_steps_per_period})
+        mult2, _, _, _, _, _, msg2 = _floquet_at(params, law, freqs, b, halved, *args, plan=source)
+        half = np.abs(mult2[:, 0])
+        messages += [f'at h/2: {m}' for m in msg2]
+    converged = np.abs(max_mod - half) <= FLOQUET_TOL * np.maximum(1.0, half)
+    for i in np.flatnonzero(found & ~converged & np.isfinite(half)):
+        messages.append(f'{freqs[i]:g} Hz: Floquet not converged in the step: max |mu| = '
+                        f'{max_mod[i]:.4g} at h, {half[i]:.4g} at h/2')
+    return FloquetResult(freqs_hz=freqs, law=law, multipliers=mult, max_modulus=max_mod,
+                         dimension=dims, periodic=found, max_modulus_half_step=half,
+                         converged=converged, orbit_source=source, step_s=steps, start=first,
+                         messages=messages)
 
 
 @dataclass
