@@ -20,6 +20,7 @@ setup(
         'console_scripts': [
             'analysis_node = skyhook_analysis.analysis_node:main',
             'paper_figures = skyhook_analysis.report.paper_figures:main',
+            'skyhook-stability = skyhook_analysis.stability_cli:main',
         ],
     },
 )

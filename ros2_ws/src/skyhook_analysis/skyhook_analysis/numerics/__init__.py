@@ -4,6 +4,7 @@
 - `averaging`: first-order averaging, steady states, slow-flow stability;
 - `dde`: the delayed system by the method of steps (the paper's dde23 reference) and
   Floquet multipliers of its periodic orbits;
+- `stability`: averaging, Floquet and from-rest verdicts at a (tau, f) point or over a map;
 - `replica`: the offline replica of the live rig (plant core + controller core, step for step).
 
 Names load on first use, so importing one module does not compile the DDE kernel.
@@ -17,6 +18,8 @@ _EXPORTS = {
     'sweep_tau': 'averaging',
     'DdeOptions': 'dde', 'DdeResult': 'dde', 'FloquetResult': 'dde', 'floquet_multipliers': 'dde',
     'simulate_dde_batch': 'dde', 'step_halving_check': 'dde',
+    'StabilityOptions': 'stability', 'StabilityVerdicts': 'stability', 'stability_map': 'stability',
+    'stability_point': 'stability',
     'DiscreteRigResult': 'replica', 'RigSetup': 'replica', 'setup_from_parameters': 'replica', 'simulate': 'replica',
 }
 __all__ = sorted(_EXPORTS)
