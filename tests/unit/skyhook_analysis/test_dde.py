@@ -11,7 +11,6 @@ from scipy.integrate import solve_ivp
 
 from skyhook_analysis.numerics.averaging import solve_steady_state
 from skyhook_analysis.numerics.dde import (
-    PRECOMPILE_COMMAND,
     DdeOptions,
     _lanes,
     floquet_multipliers,
@@ -236,5 +235,6 @@ def test_step_halving_check_reports_the_change_of_both_measures():
 
 def test_the_precompile_command_runs():
     """The analysis node starts it with its output discarded: a broken one would go unseen."""
+    from skyhook_analysis.numerics.compiled import PRECOMPILE_COMMAND
     proc = subprocess.run([sys.executable, *PRECOMPILE_COMMAND], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]

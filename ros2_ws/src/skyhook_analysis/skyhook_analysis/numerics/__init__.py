@@ -5,7 +5,8 @@
 - `dde`: the delayed system by the method of steps (the paper's dde23 reference) and
   Floquet multipliers of its periodic orbits;
 - `stability`: averaging, Floquet and from-rest verdicts at a (tau, f) point or over a map;
-- `replica`: the offline replica of the live rig (plant core + controller core, step for step).
+- `replica`: the offline replica of the live rig (plant core + controller core, step for step);
+- `discrete_loop`: the replica's loop compiled (the same floats at h, fast at h / d).
 
 Names load on first use, so importing one module does not compile the DDE kernel.
 """
@@ -21,6 +22,7 @@ _EXPORTS = {
     'StabilityOptions': 'stability', 'StabilityVerdicts': 'stability', 'stability_map': 'stability',
     'stability_point': 'stability',
     'DiscreteRigResult': 'replica', 'RigSetup': 'replica', 'setup_from_parameters': 'replica', 'simulate': 'replica',
+    'CompiledRun': 'discrete_loop', 'simulate_compiled': 'discrete_loop',
 }
 __all__ = sorted(_EXPORTS)
 

@@ -310,16 +310,8 @@ def simulate_dde_batch(params: QuarterCarParams, law: DamperLaw, freqs_hz,
         messages=messages, _final=(cfg, hxs, hds, sts, outs[:, 11].astype(np.int64), ring))
 
 
-PRECOMPILE_COMMAND = ('-c', 'from skyhook_analysis.numerics.dde import precompile; precompile()')
-
-
 def precompile() -> None:
-    """Compile the batch kernel, or load it from numba's cache, on a tiny case.
-
-    Its first compile on a cold cache (a fresh clone, an edited `_dde_kernel.py`) takes
-    about 40 s; run as `python` + PRECOMPILE_COMMAND in a low-priority process at the start
-    of a run, it is done by the time the report needs the kernel.
-    """
+    """Compile the batch kernel, or load it from numba's cache, on a tiny case (see compiled.py)."""
     simulate_dde_batch(QuarterCarParams(), DamperLaw(), [5.0], 0.01,
                        DdeOptions(protocol='paper', duration_s=0.4, measure_s=0.2))
 
