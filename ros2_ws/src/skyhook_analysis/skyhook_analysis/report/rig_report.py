@@ -397,22 +397,27 @@ def _plot_gaps(path: Path, config: RigConfiguration, rows, label: str) -> None:
 
 def _plot_control_rates(path: Path, config: RigConfiguration, rows, study, label: str) -> None:
     plt = _figure()
-    fig, ax = plt.subplots(figsize=(9, 6))
+    fig, (ax_t, ax_d) = plt.subplots(2, 1, figsize=(9, 8.5), gridspec_kw={'height_ratios': [1.4, 1]}, sharex=True)
     freqs = np.array([r['freq_hz'] for r in rows])
+    dde = np.array([r['offline_harmonic_ratio'] for r in rows])
     colours = plt.cm.viridis(np.linspace(0.0, 0.85, len(study.runs)))
     for run, colour in zip(study.runs, colours):
-        values = [r[f'rate_h{run.divisor}_harmonic_ratio'] for r in rows]
-        ax.loglog(freqs, values, '.-', color=colour, lw=1,
-                  label=f'discretized loop, {rate_label(run.period_s, run.divisor)}')
-        periodic = [i for i, r in enumerate(rows) if r[f'rate_h{run.divisor}_class'] == 'periodic']
-        ax.loglog(freqs[periodic], np.asarray(values)[periodic], 'o', mfc='none', color=colour, ms=7)
-    ax.loglog(freqs, [r['offline_harmonic_ratio'] for r in rows], 's', mfc='none', color='k', ms=8,
-              label='continuous-time delayed system (DDE)')
-    ax.set_xlabel('excitation frequency, Hz')
-    ax.set_ylabel('body transmissibility, first harmonic')
-    ax.set_title(f'control-rate study: {label} (circles: periodic response)', fontsize=10)
-    ax.grid(True, which='both', alpha=0.3)
-    ax.legend(fontsize=8)
+        values = np.array([r[f'rate_h{run.divisor}_harmonic_ratio'] for r in rows])
+        periodic = np.array([r[f'rate_h{run.divisor}_class'] == 'periodic' for r in rows], dtype=bool)
+        name = f'discretized loop, {rate_label(run.period_s, run.divisor)}'
+        ax_t.loglog(freqs, values, '.-', color=colour, lw=1, label=name)
+        gap = 100.0 * (values / dde - 1.0)
+        ax_d.semilogx(freqs, gap, '.-', color=colour, lw=1, label=name)
+        ax_d.semilogx(freqs[periodic], gap[periodic], 'o', mfc='none', color=colour, ms=7)
+    ax_t.loglog(freqs, dde, 's', mfc='none', color='k', ms=8, label='continuous-time delayed system (DDE)')
+    ax_d.axhline(0.0, color='k', lw=0.6)
+    ax_t.set_ylabel('body transmissibility, first harmonic')
+    ax_t.set_title(f'control-rate study: {label}', fontsize=10)
+    ax_d.set_xlabel('excitation frequency, Hz')
+    ax_d.set_ylabel('against the DDE, % (circles: periodic)')
+    for ax in (ax_t, ax_d):
+        ax.grid(True, which='both', alpha=0.3)
+        ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
