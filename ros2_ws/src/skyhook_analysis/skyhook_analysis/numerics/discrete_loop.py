@@ -25,7 +25,7 @@ import numba as nb
 import numpy as np
 
 from skyhook_analysis.numerics.dde import car_tuple
-from skyhook_analysis.numerics.replica import RigSetup, road_samples
+from skyhook_analysis.numerics.replica import RigSetup, road_sample_arrays
 from skyhook_common.errors import ParameterError, require_positive
 from skyhook_common.stamps import NS_PER_S
 from skyhook_common.vehicle import QuarterCarParams
@@ -214,7 +214,7 @@ def simulate_compiled(setup: RigSetup, profile, duration_s: float, windows_s, pe
     period_ns = base_ns // int(period_divisor)
     steps = round(require_positive('duration_s', duration_s) * NS_PER_S / period_ns)
     sample_ns = base_ns if road_sample_period_s is None else round(road_sample_period_s * NS_PER_S)
-    stamps, xs, vs = road_samples(profile, steps * period_ns + sample_ns - 1, sample_ns)
+    stamps, xs, vs = road_sample_arrays(profile, steps * period_ns + sample_ns - 1, sample_ns)
     if stamps[-1] < steps * period_ns:
         raise ParameterError('duration_s', duration_s, f'must not exceed the road ({profile.duration_s} s)')
     bounds = np.array([[math.ceil(a * NS_PER_S / period_ns - 1e-9), math.ceil(b * NS_PER_S / period_ns - 1e-9)]

@@ -118,8 +118,8 @@ class DiscreteRigResult:
                                a.residual_rms / amplitude_m)
 
 
-def road_samples(profile, last_stamp_ns: int, sample_period_ns: int):
-    """The road node's samples up to last_stamp_ns: stamps (ns), x_in (m), v_in (m/s).
+def road_sample_arrays(profile, last_stamp_ns: int, sample_period_ns: int):
+    """The road node's samples up to last_stamp_ns as arrays: stamps (ns), x_in (m), v_in (m/s).
 
     Sampled as road_node does (numpy on the stamp grid, stamps * 1e-9 s), so the values
     are the floats the live plant buffers.
@@ -129,7 +129,12 @@ def road_samples(profile, last_stamp_ns: int, sample_period_ns: int):
         count = min(count, math.floor(profile.duration_s * NS_PER_S / sample_period_ns) + 1)
     stamps = np.arange(count, dtype=np.int64) * sample_period_ns
     x, v = profile.sample(stamps * 1e-9)
-    return stamps.tolist(), np.atleast_1d(x).tolist(), np.atleast_1d(v).tolist()
+    return stamps, np.atleast_1d(x), np.atleast_1d(v)
+
+
+def road_samples(profile, last_stamp_ns: int, sample_period_ns: int):
+    """road_sample_arrays as lists of Python numbers (what the plant's road buffer takes)."""
+    return tuple(a.tolist() for a in road_sample_arrays(profile, last_stamp_ns, sample_period_ns))
 
 
 def simulate(vehicle: QuarterCarParams, plant: PlantConfig, profile, duration_s: float, law: Law | None = None,

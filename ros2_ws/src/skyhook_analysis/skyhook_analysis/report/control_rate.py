@@ -13,6 +13,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from skyhook_analysis.live.spectrum import ResponseClass, classify_response, spectrum_start_s
 from skyhook_analysis.live.transmissibility import measure_dwell
 
@@ -86,7 +88,8 @@ def control_rate_study(setup, profile, results, divisors, spectrum_window_s: flo
                               m.window_end_s - m.window_start_s)
             peaks.append(r.peak_ratio)
             harmonics.append(r.harmonic_ratio)
-            sel = window.t_s >= spec_start - 1e-12
+            # classified on the rig's own sample grid: the same spectrum, a tenth of the work at h/10
+            sel = np.flatnonzero(window.t_s >= spec_start - 1e-12)[::divisor]
             try:
                 classes.append(classify_response(window.t_s[sel], body[sel], body[sel] - window.states[sel, 0],
                                                  m.freq_hz))
