@@ -32,10 +32,24 @@ def test_passive_averaging_is_the_exact_frequency_response(zeta):
     np.testing.assert_allclose(np.cos(res.theta2), np.cos(np.angle(h2)), atol=1e-9)
 
 
-def test_passive_slow_flow_eigenvalues_are_damped_and_real_part_is_half_the_linear_decay():
-    # Averaged linear system: the slow flow of q'' + q = g near resonance is stable.
+def test_passive_slow_flow_eigenvalues_are_those_of_the_averaged_linear_system():
+    """For M q'' + C q' + K q = f cos(w t), first-order averaging of q = Re(Z e^{iwt}) gives
+    Z' = -(M^-1 D(w) / (2 i w)) Z, D = K - w^2 M + i w C: the slow flow's eigenvalues are
+    those of that matrix and their conjugates, and their real parts sum to -tr(M^-1 C),
+    the sum of the linear car's own decay rates."""
     law = DamperLaw('passive', passive_zeta=0.15)
-    res = solve_steady_state(PAPER, law, [1.0, 1.24, 5.0, 11.0])
+    freqs = [1.0, 1.24, 5.0, 11.0]
+    res = solve_steady_state(PAPER, law, freqs)
+    c2 = PAPER.damping_from_ratio(0.15)
+    m = np.diag([PAPER.m1, PAPER.m2])
+    c = np.array([[PAPER.c1 + c2, -c2], [-c2, c2]])
+    k = np.array([[PAPER.k1 + PAPER.k2, -PAPER.k2], [-PAPER.k2, PAPER.k2]])
+    for i, f in enumerate(freqs):
+        w = 2 * math.pi * f
+        averaged = np.linalg.eigvals(-np.linalg.solve(m, k - w * w * m + 1j * w * c) / (2j * w))
+        expected = np.sort_complex(np.concatenate([averaged, averaged.conj()]))
+        np.testing.assert_allclose(np.sort_complex(res.eigenvalues[i]), expected, rtol=1e-6)
+        assert res.eigenvalues[i].real.sum() == pytest.approx(-np.trace(np.linalg.solve(m, c)), rel=1e-6)
     assert np.all(res.stable)
 
 
