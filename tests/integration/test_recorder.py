@@ -252,10 +252,10 @@ def test_replay_refuses_a_type_mismatch_and_a_corrupt_bag(synthetic_bag, tmp_pat
     from topic_probe import TopicProbe
     bag, _, _, _ = synthetic_bag
     with TopicProbe({'/typed/elsewhere': Clock}):
-        time.sleep(0.5)
         replay = NodeProcess('skyhook_recording', 'replay_node', tmp_path / 'mismatch.log', {
-            'bag': str(bag), 'topics': ['/plant/state'], 'remap': ['/plant/state=/typed/elsewhere']})
-        assert replay.wait(60.0) in (2, 3)   # found at start-up or while waiting for subscribers
+            'bag': str(bag), 'topics': ['/plant/state'], 'remap': ['/plant/state=/typed/elsewhere'],
+            'wait_for_subscribers_s': 60.0})
+        assert replay.wait(90.0) == 2, replay.log_text()   # at start-up or once discovery shows the probe
         replay.stop()
     assert 'type mismatch on /typed/elsewhere' in replay.log_text()
     (tmp_path / 'junk.mcap').write_bytes(b'\x89MCAP0\r\n' + b'\x07' * 100 + b'\x89MCAP0\r\n')

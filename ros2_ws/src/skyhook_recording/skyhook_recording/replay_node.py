@@ -27,6 +27,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 
 from skyhook_common import topics as rig
+from skyhook_common.errors import EXIT_BAD_PARAMETER
 from skyhook_common.node_support import PeerWatch, flush_publishers, run_node
 from skyhook_common.ros import DirectReader, ServiceResponder
 from skyhook_common.stamps import NS_PER_S
@@ -41,6 +42,10 @@ IDLE_WARN_S = 5.0
 
 class ReplayError(Exception):
     """The replay cannot start or go on (the message names the bag, topic or type)."""
+
+
+class TypeMismatchError(ReplayError):
+    """A published name is on the graph with another type: a configuration error, whenever found."""
 
 
 def _stamp_msg(t_ns: int) -> Clock:
@@ -125,7 +130,7 @@ class Replay(Node):
     def _check_graph_type(self, name: str, msgtype: str) -> None:
         for topic, types in self.get_topic_names_and_types():
             if topic == name and any(t != msgtype for t in types):
-                raise ReplayError(f'type mismatch on {name}: the bag has {msgtype}, the graph has '
+                raise TypeMismatchError(f'type mismatch on {name}: the bag has {msgtype}, the graph has '
                                   f'{", ".join(types)}')
 
     # -- waiting helpers --------------------------------------------------------------------
@@ -223,7 +228,11 @@ class Replay(Node):
     def run(self) -> int:
         """Play the bag; returns the process exit code."""
         cfg = self.config
-        self._wait_for_subscribers()
+        try:
+            self._wait_for_subscribers()
+        except TypeMismatchError as err:    # discovery caught up after start-up: the same refusal
+            print(f'error: {err}', file=sys.stderr, flush=True)
+            return EXIT_BAD_PARAMETER
         begin_ns = self.reader.start_time_ns + cfg.start_offset_ns
         stop_ns = None if cfg.stop_offset_ns is None else self.reader.start_time_ns + cfg.stop_offset_ns
         clock_period_ns = round(cfg.clock_period_s * NS_PER_S)
