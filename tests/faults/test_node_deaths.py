@@ -12,16 +12,16 @@ from topic_probe import TopicProbe
 
 from skyhook_bringup.node_processes import NodeProcess, wait_all
 from skyhook_common.stamps import stamp_to_ns
-from skyhook_common.topics import DAMPER_COMMAND, DIAGNOSTICS, PLANT_STATE
+from skyhook_common.topics import DAMPER_COMMAND, DIAGNOSTICS, PLANT_SIGNALS, PLANT_STATE, SIGNAL_NAMES
 
 pytestmark = pytest.mark.integration
 
 ROAD = {'profile': 'harmonic', 'harmonic.freq_hz': 1.3, 'harmonic.duration_s': 0.0}
 
 
-def controller(tmp_path, tag):
+def controller(tmp_path, tag, tau_s=0.01):
     return NodeProcess('skyhook_controller', 'controller_node', tmp_path / f'{tag}.log',
-                       {'tau_s': 0.01, 'delay_applies_to': 'relative_velocity'})
+                       {'tau_s': tau_s, 'delay_applies_to': 'relative_velocity'})
 
 
 def test_controller_killed_falls_back_and_a_restarted_controller_resumes_control(tmp_path):
@@ -42,7 +42,7 @@ def test_controller_killed_falls_back_and_a_restarted_controller_resumes_control
         assert plant.stop() == 0, plant.log_text()[-2000:]
         steps = json.loads(plant.log_text().split('summary ')[-1].splitlines()[0])['steps']
         assert (second.stop(), road.stop()) == (0, 0)
-        probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= steps, 10.0)
+        assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= steps, 10.0), 'states missing'
     stamps = np.array([stamp_to_ns(m.header.stamp) for m in probe.messages[PLANT_STATE]])
     # Stopped between steps: the state of the last step is published or not, never skipped.
     assert len(stamps) in (steps, steps + 1)
@@ -70,10 +70,15 @@ def test_plant_killed_the_controller_notices_and_exits_cleanly(tmp_path):
 
 
 def test_two_controllers_at_once_are_reported_not_mixed(tmp_path):
-    """A second controller on /damper/command: the plant uses one answer per state and says so."""
-    with TopicProbe({DIAGNOSTICS: DiagnosticArray, PLANT_STATE: JointState}) as probe:
-        first = controller(tmp_path, 'controller-1')
-        second = controller(tmp_path, 'controller-2')
+    """A second controller on /damper/command: the plant uses one answer per state and says so.
+
+    The two run different delays (10 and 20 ms), so their answers to a state differ: the
+    force the plant applied at each step must be exactly one of them.
+    """
+    with TopicProbe({DIAGNOSTICS: DiagnosticArray, PLANT_STATE: JointState, PLANT_SIGNALS: JointState,
+                     DAMPER_COMMAND: JointState}) as probe:
+        first = controller(tmp_path, 'controller-1', tau_s=0.01)
+        second = controller(tmp_path, 'controller-2', tau_s=0.02)
         road = NodeProcess('skyhook_plant', 'road_node', tmp_path / 'road.log', ROAD)
         plant = NodeProcess('skyhook_plant', 'plant_node', tmp_path / 'plant.log', {
             'damper_mode': 'force', 'duration_s': 8.0, 'min_state_subscribers': 3})
@@ -84,10 +89,19 @@ def test_two_controllers_at_once_are_reported_not_mixed(tmp_path):
         assert probe.wait_for(warned, 60.0), plant.log_text()[-2000:]
         assert wait_all([plant], timeout_s=120.0), plant.log_text()[-2000:]
         assert plant.stop() == 0
-        probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= 8001, 10.0)
+        assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= 8001
+                              and len(probe.messages[PLANT_SIGNALS]) >= 8000, 10.0), 'states missing'
     summary = json.loads(plant.log_text().split('summary ')[-1].splitlines()[0])
     assert summary['steps'] == 8000 and summary['command_timeouts'] == 0
     assert summary['stale_commands'] > 0, 'the second answer to each state is counted, not applied'
+    answers = {}
+    for m in probe.messages[DAMPER_COMMAND]:
+        answers.setdefault(stamp_to_ns(m.header.stamp), set()).add(m.effort[0])
+    force = SIGNAL_NAMES.index('damper_force')
+    applied = [(stamp_to_ns(m.header.stamp), m.position[force]) for m in probe.messages[PLANT_SIGNALS]]
+    assert all(f in answers.get(stamp, ()) for stamp, f in applied), 'a force that neither controller sent'
+    differing = sum(1 for stamp, _ in applied if len(answers.get(stamp, ())) == 2)
+    assert differing > 7000, f'the two controllers answered differently at only {differing} of 8000 steps'
     first.stop()
     second.stop()
     road.stop()

@@ -32,7 +32,7 @@ def run_rig(tmp_path, tag, during=None, state_subscribers=1):
             during(probe)
         assert wait_all([plant], timeout_s=120.0), plant.log_text()[-2000:]
         assert (plant.stop(), road.stop()) == (0, 0), plant.log_text()[-2000:]
-        probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= STEPS + 1, 10.0)
+        assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= STEPS + 1, 10.0), 'states missing'
         states = np.array([[*m.position, *m.velocity] for m in probe.messages[PLANT_STATE]])
         signals = np.array([m.position for m in probe.messages[PLANT_SIGNALS]])
         return states, signals, probe.messages

@@ -57,7 +57,7 @@ def test_bad_commands_are_rejected_and_a_silent_controller_triggers_the_fail_saf
             'damper_mode': 'force', 'command_timeout_s': 0.3, 'on_command_timeout': 'fallback'})
         assert wait_all([road, plant], timeout_s=90.0), plant.log_text()[-3000:]
         assert (road.stop(), plant.stop()) == (0, 0), plant.log_text()[-3000:]
-        probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= 3001, 5.0)
+        assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= 3001, 5.0), 'states missing'
         log = plant.log_text()
         status, values = last_status(probe.messages[DIAGNOSTICS])
     stamps = np.array([stamp_to_ns(m.header.stamp) for m in probe.messages[PLANT_STATE]])
@@ -79,7 +79,7 @@ def test_bad_road_samples_are_rejected_and_the_run_is_not_disturbed(tmp_path):
             'profile': 'harmonic', 'harmonic.freq_hz': 2.0, 'harmonic.duration_s': 2.0})
         plant = NodeProcess('skyhook_plant', 'plant_node', tmp_path / 'plant.log', {
             'damper_mode': 'passive', 'min_state_subscribers': 1, 'duration_s': 2.0})
-        probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) > 10, 30.0)
+        assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) > 10, 30.0), 'states missing'
         for bad in (joint_state(['road'], 0, position=[float('nan')], velocity=[0.0]),
                     joint_state(['road'], 0, position=[0.0, 1.0], velocity=[0.0]),
                     joint_state(['body'], 0, position=[0.0], velocity=[0.0]),
@@ -87,7 +87,7 @@ def test_bad_road_samples_are_rejected_and_the_run_is_not_disturbed(tmp_path):
             road_pub.publish(bad)
         assert wait_all([road, plant], timeout_s=60.0)
         assert (road.stop(), plant.stop()) == (0, 0), plant.log_text()[-3000:]
-        probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= 2001, 5.0)
+        assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= 2001, 5.0), 'states missing'
         _, values = last_status(probe.messages[DIAGNOSTICS])
     assert values['rejected /road/profile not_finite:position'] == '1'
     assert values['rejected /road/profile wrong_length:position'] == '1'
@@ -129,7 +129,7 @@ def test_a_lost_first_answer_gets_the_state_re_sent_not_the_fail_safe(tmp_path):
             'summary_file': str(tmp_path / 'summary.json')})
         assert wait_all([road, plant], timeout_s=90.0), plant.log_text()[-3000:]
         assert (road.stop(), plant.stop()) == (0, 0), plant.log_text()[-3000:]
-        probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= 502, 5.0)
+        assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= 502, 5.0), 'states missing'
     summary = json.loads((tmp_path / 'summary.json').read_text())
     assert summary['state_resends'] >= 1 and summary['repeated_commands'] >= 1, summary
     assert (summary['command_timeouts'], summary['fallback_steps'], summary['stale_commands']) == (0, 0, 0)

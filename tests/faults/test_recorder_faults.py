@@ -48,7 +48,7 @@ def run_and_interrupt(tmp_path, sig):
             codes = rig.finish()
         finally:
             rig.stop()
-        probe.wait_for(lambda: min(len(m) for m in probe.messages.values()) >= STEPS + 1, 30.0)
+        assert probe.wait_for(lambda: min(len(m) for m in probe.messages.values()) >= STEPS + 1, 30.0), 'states missing'
     return rig, codes, probe.messages, recorder_code
 
 

@@ -40,7 +40,7 @@ def test_replay_following_a_plant_stops_when_the_plant_has_ended(tmp_path):
     with TopicProbe({PLANT_STATE: JointState}) as probe:   # the plant starts once the probe is there
         assert plant.wait(120.0) == 0, plant.log_text()[-2000:]
         assert replay.wait(60.0) == 0, replay.log_text()[-2000:]
-        probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= 2001, 10.0)
+        assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= 2001, 10.0), 'states missing'
     assert 'plant done (duration reached)' in plant.log_text()
     assert 'its owner has gone' in replay.log_text()
     assert 2001 <= played_samples(replay) < BAG_ROAD_SAMPLES, 'stopped before the end of the bag'

@@ -43,8 +43,8 @@ def passive_run(tmp_path_factory):
         assert finished, plant.log_text()[-2000:]
         assert codes == (0, 0), (road.log_text()[-2000:], plant.log_text()[-2000:])
         expected = round(len(FREQS_HZ) * DWELL_S * 1000) + 1
-        probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= expected
-                       and len(probe.messages[CLOCK]) >= expected, 30.0)
+        assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= expected
+                              and len(probe.messages[CLOCK]) >= expected, 30.0), 'the probe missed states'
     return probe.messages, plant.log_text()
 
 
@@ -63,7 +63,7 @@ def test_steady_amplitude_matches_exact_transmissibility(passive_run, index):
     messages, _ = passive_run
     x2 = np.array([m.position[1] for m in messages[PLANT_STATE]])
     t = np.arange(len(x2)) * 1e-3
-    start, end = index * DWELL_S, (index + 1) * DWELL_S
+    end = (index + 1) * DWELL_S
     window = (t >= end - 2.0) & (t < end)
     measured = 0.5 * (x2[window].max() - x2[window].min()) / AMPLITUDE_M
     exact = float(passive_transmissibility(QuarterCarParams(), FREQS_HZ[index], QuarterCarParams().c_max))
@@ -76,7 +76,6 @@ def test_steady_amplitude_matches_exact_transmissibility(passive_run, index):
     basis = np.column_stack([np.cos(w * t[fit]), np.sin(w * t[fit]), np.ones(fit.sum())])
     coeffs, *_ = np.linalg.lstsq(basis, x2[fit], rcond=None)
     assert math.hypot(coeffs[0], coeffs[1]) / AMPLITUDE_M == pytest.approx(exact, rel=1e-4)
-    assert start < end
 
 
 def test_signals_are_consistent_with_state(passive_run):
@@ -121,7 +120,7 @@ def test_realtime_mode_keeps_the_grid_and_reports_its_timing(tmp_path):
             'min_state_subscribers': 1, 'summary_file': str(summary)})
         assert wait_all([plant], timeout_s=60.0), plant.log_text()[-2000:]
         assert (plant.stop(), road.stop()) == (0, 0), plant.log_text()[-2000:]
-        probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= 2001, 5.0)
+        assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= 2001, 5.0), 'states missing'
     import json
     result = json.loads(summary.read_text())
     assert result['mode'] == 'realtime' and result['steps'] == 2000
@@ -141,7 +140,7 @@ def test_plant_announces_its_parameters_again_at_the_end_of_a_run(tmp_path):
             'damper_mode': 'passive', 'passive_zeta': 0.2, 'min_state_subscribers': 1})
         assert wait_all([plant], timeout_s=60.0), plant.log_text()[-2000:]
         assert (plant.stop(), road.stop()) == (0, 0), plant.log_text()[-2000:]
-        probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= 501, 5.0)
+        assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= 501, 5.0), 'states missing'
         events = [e for e in probe.messages['/parameter_events'] if e.node == '/plant' and e.changed_parameters]
     assert events, 'no re-announcement from /plant'
     values = {p.name: parameter_value_to_python(p.value) for p in events[-1].changed_parameters}

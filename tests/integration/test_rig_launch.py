@@ -6,7 +6,6 @@ import math
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 
 from skyhook_analysis.live.spectrum import RESPONSE_CLASSES
@@ -78,10 +77,16 @@ def test_live_transmissibility_agrees_with_the_offline_discretized_model(paper_r
         assert d['harmonic_ratio'] == pytest.approx(offline.harmonic_ratio, rel=5e-3), f
         assert d['peak_ratio'] == pytest.approx(offline.peak_ratio, rel=5e-3), f
         assert d['peak_vs_replica'] == 0.0 and d['harmonic_vs_replica'] == 0.0   # lockstep: the very same floats
-        assert np.isfinite(d['harmonic_vs_averaging']) and np.isfinite(d['offline_max_ratio'])
+        # The references, bounded: the 1 ms sampled loop's first harmonic lies within 3 % of
+        # the continuous-time DDE here (0.5 % at the body mode), and the DDE within 0.5 % of
+        # averaging at the body mode, within 12 % of it above (where averaging is first order).
+        body_mode = f < 2.0
+        assert abs(d['harmonic_ratio'] / d['offline_harmonic_ratio'] - 1.0) < (0.005 if body_mode else 0.03), f
+        assert abs(d['offline_harmonic_ratio'] / d['averaging_ratio'] - 1.0) < (0.005 if body_mode else 0.12), f
     report = (out / 'report.md').read_text()
     assert 'paper delay model, tau = 0.01 s' in report
-    assert report.count(' %') >= 3 * len(E2E_FREQS_HZ)   # each row: vs DDE, vs averaging, vs passive
+    assert sum(line.startswith(f'| {f:.4f} |') for line in report.splitlines() for f in E2E_FREQS_HZ) \
+        == 3 * len(E2E_FREQS_HZ)   # a row per dwell in the dwell, gap and control-rate tables
     assert analysis['delay']['realized_s'] == pytest.approx(0.01, abs=1e-9)
     assert analysis['configuration']['source'] == 'nodes'
     assert analysis['configuration']['parameters']['controller']['tau_s'] == 0.01

@@ -41,7 +41,7 @@ def test_sample_bag_is_the_paper_rig_reproduced_offline():
     offline = setup.simulate(profile, 8.0)
     assert [t for t, _ in states] == offline.stamps_ns.tolist()
     recorded = np.array([[m.position[0], m.velocity[0], m.position[1], m.velocity[1]] for _, m in states])
-    assert np.max(np.abs(recorded - offline.states)) <= 1e-9
+    np.testing.assert_array_equal(recorded, offline.states)     # the same floats, not close ones
     assert np.max(np.abs(recorded[:, 2])) > 1e-3
     sent = np.array([[commands[t].effort[0], commands[t].velocity[0]] for t in offline.stamps_ns[:-1].tolist()])
-    assert np.max(np.abs(sent - offline.commands)) <= 1e-9
+    np.testing.assert_array_equal(sent, offline.commands)
