@@ -5,6 +5,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[3] / 'benchmarks'))
 from thread_cpu import ThreadCpuSampler, steal_share, thread_class  # noqa: E402
 
@@ -32,6 +34,7 @@ time.sleep(0.6)
 """
 
 
+@pytest.mark.timing
 def test_a_busy_process_is_counted_and_its_idle_time_is_not():
     busy_s = 0.5
     with ThreadCpuSampler(period_s=0.02) as sampler:
