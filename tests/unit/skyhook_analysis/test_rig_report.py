@@ -1,0 +1,89 @@
+"""The report writer on dwells measured from the replica: tables, warnings, files and the gap's factors."""
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+
+from skyhook_analysis.live.analyzer import AnalysisSettings, DelayMeter, LiveAnalyzer
+from skyhook_analysis.report.rig_configuration import Predictions, RigConfiguration
+from skyhook_analysis.report.rig_report import run_warnings, write_report
+from skyhook_common.vehicle import QuarterCarParams
+from skyhook_plant.road import profile_from_parameters
+
+FREQS_HZ = (1.25, 11.0)
+DWELL_S = 12.0
+PLANT = {'damper_mode': 'force', 'period_s': 0.001, 'substeps': 2, 'passive_zeta': 0.15}
+CONTROLLER = {'law': 'skyhook_on_off', 'tau_s': 0.01, 'delay_applies_to': 'relative_velocity'}
+ROAD = {'profile': 'stepped_sine', 'stepped_sine.freqs_hz': list(FREQS_HZ), 'stepped_sine.dwell_s': [DWELL_S],
+        'stepped_sine.amplitude_m': 0.01, 'sample_period_s': 0.001}
+
+
+@pytest.fixture(scope='module')
+def measured():
+    """The live estimators fed the replica's run, as the analysis node would be fed the rig's."""
+    from skyhook_analysis.numerics.replica import setup_from_parameters
+    config = RigConfiguration({'plant': PLANT, 'controller': CONTROLLER, 'road': ROAD})
+    profile = profile_from_parameters(ROAD)
+    sim = setup_from_parameters({**PLANT, **CONTROLLER}).simulate(profile, profile.duration_s)
+    x, v = profile.sample(sim.t_s)
+    analyzer = LiveAnalyzer(AnalysisSettings(spectrum_window_s=6.0), QuarterCarParams().static_tyre_load_n)
+    analyzer.add_road(np.column_stack([sim.t_s, x, v]))
+    s = sim.states
+    analyzer.add_state(np.column_stack([sim.t_s, s[:, 0], s[:, 2], s[:, 1], s[:, 3]]))
+    dwells = analyzer.finish()
+    predictions = Predictions(config)
+    return config, [(d, predictions.at(d.freq_hz)) for d in dwells], analyzer
+
+
+def test_the_report_has_every_table_file_and_the_gap_in_three_factors(measured, tmp_path):
+    config, results, analyzer = measured
+    report = write_report(tmp_path, config, results, analyzer.ride_summary(), DelayMeter(), AnalysisSettings(),
+                          control_rate_divisors=(2, 10), received={'/plant/state': 24001})
+    text = report.read_text()
+    for name in ('transmissibility.png', 'gaps.png', 'control_rate.png'):
+        assert (tmp_path / name).stat().st_size > 10_000, name
+    assert 'paper delay model, tau = 0.01 s' in text and '| `/plant/state` | 24001 |' in text
+    rows = json.loads((tmp_path / 'analysis.json').read_text())['dwells']
+    with open(tmp_path / 'transmissibility.csv', newline='') as handle:
+        assert [float(r['freq_hz']) for r in csv.DictReader(handle)] == pytest.approx(FREQS_HZ, rel=1e-7)
+    for f, r in zip(FREQS_HZ, rows):
+        # the replica is the very run measured: no transport gap
+        assert r['gap_transport_peak'] == 0.0 and r['gap_transport_h1'] == 0.0
+        assert r['rate_h1_harmonic_ratio'] == r['harmonic_ratio']
+        product = math.prod(1.0 + r[f'gap_{part}_h1'] for part in ('transport', 'sampling', 'method'))
+        assert product == pytest.approx(r['harmonic_ratio'] / r['averaging_ratio'], rel=1e-12)
+        lines = [line for line in text.splitlines() if line.startswith(f'| {f:.4f} |')]
+        assert len(lines) == 3, lines                     # dwell table, gap table, control-rate table
+        assert r['response_class'].replace('_', '-') in lines[0]
+    body, wheel = rows
+    assert body['response_class'] == 'periodic' and abs(body['gap_sampling_h1']) < 0.005
+    rates = [abs(wheel[f'rate_h{d}_harmonic_ratio'] / wheel['offline_harmonic_ratio'] - 1.0) for d in (1, 2, 10)]
+    assert rates[0] > rates[1] > rates[2], rates         # the sampling factor shrinks with the period
+    assert '**Warning:**' not in text
+
+
+def test_warnings_name_what_made_the_run_differ_from_the_configured_loop(measured, tmp_path):
+    config, results, analysis = measured
+    status = {'skyhook_plant: plant': {'fallback_steps': '120', 'command_timeouts': '2', 'late_commands': '3',
+                                       'rejected /road/profile stamp_not_increasing': '1520'}}
+    warnings = run_warnings(status)
+    assert warnings[0] == ('the plant ran 120 steps on its fail-safe damper (2 command timeouts): there the run '
+                           'is not the configured loop, and differs from the replica')
+    assert 'plant late commands: 3' in warnings and 'the plant rejected 1520 input messages' in warnings
+    text = write_report(tmp_path, config, results, analysis.ride_summary(), DelayMeter(), AnalysisSettings(),
+                        offline_reference=False, node_status=status).read_text()
+    assert text.count('**Warning:**') == 3
+    assert run_warnings({'skyhook_plant: plant': {'fallback_steps': '0', 'late_commands': '0'}}) == []
+
+
+def test_a_reference_that_cannot_run_costs_the_report_only_a_note(measured, tmp_path):
+    config, results, analysis = measured
+    no_road = RigConfiguration({'plant': PLANT, 'controller': CONTROLLER})
+    text = write_report(tmp_path, no_road, results, analysis.ride_summary(), DelayMeter(), AnalysisSettings(),
+                        control_rate_divisors=(2,)).read_text()
+    assert '## Control-rate study' not in text and not (tmp_path / 'control_rate.png').exists()
+    rows = json.loads((tmp_path / 'analysis.json').read_text())['dwells']
+    assert all(math.isnan(r['replica_peak_ratio']) and math.isfinite(r['offline_harmonic_ratio']) for r in rows)
