@@ -185,3 +185,43 @@ def test_the_dde_kernel_reaches_the_periodic_response_of_an_independent_method_o
         # Sliding exits are found at step ends: first order in the step (7e-5, then 1.4e-5 at h/2).
         assert sliding > 0.05, 'the orbit slides'
         assert errors[0] < 2e-4 and errors[1] < 0.5 * errors[0], errors
+
+
+@pytest.mark.parametrize('freq_hz, tau_s', [(10.6, 0.075), (5.0, 0.0)], ids=['sliding-tau75ms', 'tau0'])
+def test_the_largest_floquet_multiplier_is_the_decay_of_a_small_perturbation(freq_hz, tau_s):
+    """Displace the body and wheel of the settled orbit by 1e-4 b and follow both simulations period
+    by period: their difference e_n decays like the dominant multipliers' powers. A two-term
+    recurrence e_(n+2) = a e_(n+1) + b e_n fitted to it (Prony: a complex pair or two real modes)
+    gives |mu| as its largest root, with no Jacobian or eigenvalue solver in sight."""
+    from skyhook_analysis.numerics import _dde_kernel as kernel
+    from skyhook_analysis.numerics.dde import car_tuple, floquet_multipliers
+
+    law = DamperLaw('paper', tau_s)
+    options = DdeOptions(protocol='steady', initial='passive')
+    orbit = simulate_dde_batch(P, law, [freq_hz], B_M, options)
+    assert orbit.periodic[0]
+    cfg, hxs, hds, sts, ks, ring = orbit._final
+    cfg, steps = cfg[0], int(cfg[0][7])
+    runs = [[hxs[0, :ring[0]].copy(), hds[0, :ring[0]].copy(), sts[0].copy(), int(ks[0])] for _ in range(2)]
+    hx, hd, st, k = runs[1]
+    z = kernel.map_state(hx, hd, k)
+    scale = np.abs(z).max()
+    z[-2:] += 1e-4 * B_M * np.array([1.0, -0.7])        # positions only: no velocity crosses a surface
+    kernel.set_map_state(hx, hd, k, st, z)
+    car = car_tuple(P)
+    distance, deviation = [], []
+    for _ in range(100):
+        for run in runs:
+            hx, hd, st, k = run
+            run[3] = kernel.advance(car, cfg, hx[k % hx.shape[0]].copy(), hx, hd, k, st, steps)
+        states = [kernel.map_state(hx, hd, k) for hx, hd, _, k in runs]
+        deviation.append((states[1] - states[0]) / scale)
+        distance.append(np.max(np.abs(deviation[-1])))
+    distance = np.array(distance)
+    fit = np.flatnonzero((np.arange(distance.size) >= 5) & (distance > 1e-11))   # past the fast modes
+    assert fit.size >= 10 and distance[fit[-1]] < 0.1 * distance[fit[0]], distance[::10]
+    e = np.array(deviation)[fit[0]:fit[-1] + 1]
+    (a, b), *_ = np.linalg.lstsq(np.column_stack([e[1:-1].ravel(), e[:-2].ravel()]), e[2:].ravel(), rcond=None)
+    decay = max(abs(np.roots([1.0, -a, -b])))
+    floquet = floquet_multipliers(P, law, [freq_hz], B_M, options)
+    assert decay == pytest.approx(float(floquet.max_modulus[0]), abs=1e-2), distance[::10]
