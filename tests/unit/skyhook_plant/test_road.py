@@ -38,6 +38,16 @@ def test_velocity_is_the_derivative_of_displacement(profile):
     assert np.max(np.abs((x_plus - x_minus) / (2 * eps) - v)) < 1e-4 * scale
 
 
+@pytest.mark.parametrize('profile', PROFILES, ids=lambda p: type(p).__name__)
+def test_samples_do_not_depend_on_how_the_stamps_were_batched(profile):
+    """The road node samples in its own batches, the replica all at once: the same floats."""
+    t = np.arange(3001) * 1e-3
+    x_all, v_all = profile.sample(t)
+    pieces = [profile.sample(t[a:b]) for a, b in ((0, 1), (1, 300), (300, 301), (301, 1777), (1777, 3001))]
+    assert np.array_equal(np.concatenate([p[0] for p in pieces]), x_all)
+    assert np.array_equal(np.concatenate([p[1] for p in pieces]), v_all)
+
+
 def test_harmonic_is_b_cos_wt():
     road = HarmonicRoad(amplitude_m=0.02, freq_hz=2.0)
     x, v = road.sample(0.1)

@@ -231,8 +231,10 @@ class Iso8608Road:
         for start in range(0, flat.size, 256):
             s = self.speed_mps * flat[start:start + 256, None]
             phase = k * s + self.phases_rad
-            x[start:start + 256] = np.cos(phase) @ self.amplitudes_m
-            v[start:start + 256] = -np.sin(phase) @ (self.amplitudes_m * k * self.speed_mps)
+            # a row-wise sum, not a BLAS product: its floats must not depend on how the
+            # samples were batched (the road node samples in its own batches, the replica at once)
+            x[start:start + 256] = (np.cos(phase) * self.amplitudes_m).sum(axis=1)
+            v[start:start + 256] = -(np.sin(phase) * (self.amplitudes_m * k * self.speed_mps)).sum(axis=1)
         return x.reshape(t.shape), v.reshape(t.shape)
 
 
