@@ -181,3 +181,28 @@ def test_live_transmissibility_agrees_with_the_discretized_rig(tmp_path, tau_s):
         assert live == pytest.approx(offline, rel=0.005)
         assert 0.05 < live < 5.0
     assert np.array_equal(x, sim.states), first_mismatch(x, sim.states)
+
+
+OTHER_LAWS = [  # law, its parameters, delay_applies_to, damper_mode
+    ('passive', {'passive_zeta': 0.3}, 'command', 'semi_active'),
+    ('skyhook_continuous', {'sky_zeta': 0.4}, 'command', 'semi_active'),
+    ('groundhook_on_off', {}, 'relative_velocity', 'force'),
+    ('hybrid', {'hybrid_alpha': 0.3}, 'command', 'semi_active'),
+    ('add', {}, 'command', 'force'),
+]
+
+
+@pytest.mark.parametrize('law, values, applies_to, damper_mode', OTHER_LAWS, ids=[w[0] for w in OTHER_LAWS])
+def test_every_law_through_the_controller_node_is_the_replica_to_the_last_bit(tmp_path, law, values, applies_to,
+                                                                             damper_mode):
+    duration_s = 1.0
+    road = {'profile': 'harmonic', 'harmonic.freq_hz': 7.0, 'harmonic.amplitude_m': 0.01}
+    states, commands, signals = run_rig(tmp_path, duration_s, road, {'damper_mode': damper_mode},
+                                        {'law': law, **values, 'tau_s': 0.005, 'delay_applies_to': applies_to})
+    _, x, cmd, _ = as_arrays(states, commands, signals)
+    sim = simulate(VEHICLE, PlantConfig(damper_mode=damper_mode), HarmonicRoad(amplitude_m=0.01, freq_hz=7.0),
+                   duration_s, law=make_law(law, VEHICLE, **values),
+                   delay=DelayConfig(tau_s=0.005, applies_to=applies_to))
+    assert np.array_equal(x, sim.states), first_mismatch(x, sim.states)
+    assert np.array_equal(cmd, sim.commands), first_mismatch(cmd, sim.commands)
+    assert len(np.unique(np.round(cmd[10:, 0], 12))) > 100, 'the law acted: commands vary'

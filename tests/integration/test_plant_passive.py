@@ -146,3 +146,39 @@ def test_plant_announces_its_parameters_again_at_the_end_of_a_run(tmp_path):
     values = {p.name: parameter_value_to_python(p.value) for p in events[-1].changed_parameters}
     assert values['damper_mode'] == 'passive' and values['passive_zeta'] == 0.2 and values['m2'] == 240.0
     assert {'period_s', 'substeps', 'zeta_max', 'use_sim_time'} <= set(values)
+
+
+ROADS = [
+    {'profile': 'chirp', 'chirp.f0_hz': 0.5, 'chirp.f1_hz': 15.0, 'chirp.sweep_s': 2.0, 'chirp.method': 'linear'},
+    {'profile': 'iso8608', 'iso8608.road_class': 'D', 'iso8608.speed_mps': 15.0, 'iso8608.duration_s': 3.0,
+     'iso8608.seed': 7, 'iso8608.n_waves': 300},
+    {'profile': 'bump', 'bump.height_m': 0.04, 'bump.length_m': 0.4, 'bump.speed_mps': 5.0, 'bump.start_s': 0.5,
+     'bump.duration_s': 3.0},
+]
+
+
+@pytest.mark.parametrize('road', ROADS, ids=[r['profile'] for r in ROADS])
+def test_each_road_through_the_road_node_is_its_profile_and_the_plant_the_replica(tmp_path, road):
+    from skyhook_analysis.numerics.replica import road_sample_arrays, setup_from_parameters
+    from skyhook_common.stamps import stamp_to_ns
+    from skyhook_plant.road import profile_from_parameters
+    duration_s = 2.0
+    with TopicProbe({PLANT_STATE: JointState, ROAD_PROFILE: JointState}) as probe:
+        road_proc = NodeProcess('skyhook_plant', 'road_node', tmp_path / 'road.log', {**road, 'min_subscribers': 2})
+        plant = NodeProcess('skyhook_plant', 'plant_node', tmp_path / 'plant.log', {
+            'damper_mode': 'passive', 'min_state_subscribers': 1, 'duration_s': duration_s})
+        assert wait_all([plant], timeout_s=60.0), plant.log_text()[-2000:]
+        assert (plant.stop(), road_proc.stop()) == (0, 0), road_proc.log_text()[-2000:]
+        steps = round(duration_s * 1000)
+        assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= steps + 1, 10.0), 'states missing'
+    profile = profile_from_parameters(road)
+    stamps = np.array([stamp_to_ns(m.header.stamp) for m in probe.messages[ROAD_PROFILE]])
+    published = np.array([[m.position[0], m.velocity[0]] for m in probe.messages[ROAD_PROFILE]])
+    expected_stamps, x, v = road_sample_arrays(profile, int(stamps[-1]), 1_000_000)
+    assert np.array_equal(stamps, expected_stamps) and stamps[-1] >= steps * 1_000_000
+    assert np.array_equal(published, np.column_stack([x, v])), 'the samples are the profile at the stamps'
+    assert np.ptp(x) > 1e-3, 'the road moved'
+    states = np.array([[m.position[0], m.velocity[0], m.position[1], m.velocity[1]]
+                       for m in probe.messages[PLANT_STATE]])
+    sim = setup_from_parameters({'damper_mode': 'passive'}).simulate(profile, duration_s)
+    assert np.array_equal(states, sim.states)
