@@ -126,7 +126,13 @@ def test_each_dwell_crosses_the_topic_and_lands_in_the_bag(paper_run):
     from std_msgs.msg import String
     published = [deserialize_message(m.data, JointState) for m in reader.messages([topics.ANALYSIS_TRANSMISSIBILITY])]
     configs = [deserialize_message(m.data, String) for m in reader.messages([topics.RIG_CONFIGURATION])]
+    rides = [deserialize_message(m.data, JointState) for m in reader.messages([topics.ANALYSIS_RIDE])]
     reader.close()
+    # /analysis/ride: about once per sim second, its duration growing, the last one the report's
+    assert tuple(rides[-1].name) == topics.RIDE_FIELDS and len(rides) >= len(E2E_FREQS_HZ) * E2E_DWELL_S - 2
+    durations = [m.position[0] for m in rides]
+    assert durations == sorted(durations) and durations[-1] > 0.9 * len(E2E_FREQS_HZ) * E2E_DWELL_S
+    assert dict(zip(topics.RIDE_FIELDS, rides[-1].position)) == pytest.approx(analysis['ride'], rel=1e-12)
     assert len(published) == len(E2E_FREQS_HZ)
     assert all(tuple(m.name) == topics.TRANSMISSIBILITY_FIELDS for m in published)
     index = topics.TRANSMISSIBILITY_FIELDS.index('harmonic_ratio')
@@ -151,6 +157,19 @@ def test_the_replayed_bag_gives_the_same_table_as_the_live_run(paper_run, tmp_pa
             'averaging_stable', 'replica_peak_ratio', 'offline_max_ratio', 'weighted_body_accel_rms_mps2')
     assert [{k: d[k] for k in keys} for d in replayed['dwells']] == [{k: d[k] for k in keys} for d in live['dwells']]
     assert replayed['ride'] == live['ride']
+
+
+def test_realtime_mode_through_the_launcher_runs_the_loop_at_the_wall_clock(tmp_path):
+    result = launch(tmp_path, '--freqs-hz', '2.0', '--dwell-s', '5', '--mode', 'realtime', '--no-record')
+    assert result.returncode == 0, result.stderr[-3000:]
+    analysis = json.loads((tmp_path / 'analysis.json').read_text())
+    assert analysis['configuration']['parameters']['plant']['mode'] == 'realtime'
+    [dwell] = analysis['dwells']
+    assert dwell['freq_hz'] == pytest.approx(2.0, rel=1e-7)
+    # Late or missing commands may make it differ from the lockstep replica; by little at 2 Hz.
+    assert abs(dwell['gap_transport_h1']) < 0.02, (dwell['gap_transport_h1'], analysis['warnings'])
+    plant_log = (tmp_path / 'logs' / 'plant.log').read_text()
+    assert 'mode=realtime' in plant_log
 
 
 def test_a_bad_parameter_fails_the_launch_with_the_nodes_message(tmp_path):
