@@ -45,7 +45,8 @@ def main() -> int:
             print('synthetic_rig: no subscribers', file=sys.stderr)
             return 1
         time.sleep(0.01)
-    time.sleep(0.2)
+    # Reliable, 100,000 deep: every message written from now on reaches the matched readers
+    # (at worst at the next heartbeat), and the acknowledgement wait below covers that.
     clock = Clock()
     state = JointState(name=['wheel', 'body'])
     counts = {'/clock': 0, '/plant/state': 0}

@@ -46,8 +46,9 @@ class StateDriver:
     def wait_connected(self, timeout_s=20.0):
         end = time.monotonic() + timeout_s
         while time.monotonic() < end:
+            # Reliable, 100,000 deep: what is written once the writer has matched the reader
+            # reaches it, at worst at the writer's next heartbeat; no settling time needed.
             if self.pub.get_subscription_count() and self.sub.get_publisher_count():
-                time.sleep(0.2)
                 return
             time.sleep(0.05)
         raise TimeoutError('controller node did not connect')
