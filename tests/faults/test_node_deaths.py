@@ -131,3 +131,18 @@ def test_plant_stopped_during_start_up_exits_cleanly(tmp_path):
     assert plant.stop() == 0, plant.log_text()[-2000:]
     summary = json.loads(plant.log_text().split('summary ')[-1].splitlines()[0])
     assert summary['end_reason'] == 'stopped by SIGINT during start-up' and summary['steps'] == 0, summary
+
+
+def test_a_silent_controller_with_on_command_timeout_stop_ends_the_plant_with_exit_3(tmp_path):
+    """The strict alternative to the fail-safe damper: no command within command_timeout_s is a failure."""
+    with TopicProbe({PLANT_STATE: JointState}) as probe:
+        probe.publisher(JointState, DAMPER_COMMAND)      # a controller that never answers
+        road = NodeProcess('skyhook_plant', 'road_node', tmp_path / 'road.log', ROAD)
+        plant = NodeProcess('skyhook_plant', 'plant_node', tmp_path / 'plant.log', {
+            'damper_mode': 'force', 'command_timeout_s': 0.5, 'on_command_timeout': 'stop',
+            'min_state_subscribers': 1})
+        assert plant.wait(60.0) == 3, plant.log_text()[-2000:]
+        assert road.stop() == 0, road.log_text()[-2000:]
+    errors = [line for line in plant.log_text().splitlines() if 'ERROR' in line or line.startswith('error:')]
+    assert errors and any('0.5' in line and 'command' in line for line in errors), plant.log_text()[-2000:]
+    assert len(probe.messages[PLANT_STATE]) >= 1
