@@ -81,3 +81,20 @@ def test_a_shorter_period_with_the_same_tau_converges_to_the_continuous_time_res
     assert gaps[-1] < 0.2 * gaps[0] and gaps[-1] < 0.005
     assert classes[0] != 'periodic' and classes[2:] == ['periodic', 'periodic'], classes
     assert math.isfinite(continuous)
+
+
+def test_on_a_sliding_orbit_the_sampled_law_converges_to_filippov_sliding_at_first_order():
+    """At 14 Hz, tau = 0, the continuous system slides on x2' = 0 for 14 % of each period; the
+    sampled on-off law chatters across it instead, an error that halves with the period."""
+    f, b = 14.0, 0.01
+    dde = simulate_dde_batch(PAPER, DamperLaw('paper', 0.0), [f], b, DdeOptions(protocol='steady', initial='passive'))
+    assert float(dde.sliding_fraction[0]) > 0.1
+    continuous = float(dde.transmissibility_h1[0])
+    gaps = []
+    for divisor in (1, 2, 5, 10, 20):
+        run = simulate_compiled(_setup(tau_s=0.0), HarmonicRoad(freq_hz=f, amplitude_m=b), 40.0, [(35.0, 40.0)],
+                                period_divisor=divisor)
+        w = run.window(0)
+        gaps.append(abs(first_harmonic(w.t_s, w.states[:, 2], f)) / b / continuous - 1.0)
+    assert all(a > b > 0 for a, b in zip(gaps, gaps[1:])), gaps
+    assert 0.35 < gaps[-1] / gaps[-2] < 0.7 and gaps[-1] < 0.1 * gaps[0], gaps
