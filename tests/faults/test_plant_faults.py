@@ -80,6 +80,7 @@ def test_bad_road_samples_are_rejected_and_the_run_is_not_disturbed(tmp_path):
         plant = NodeProcess('skyhook_plant', 'plant_node', tmp_path / 'plant.log', {
             'damper_mode': 'passive', 'min_state_subscribers': 1, 'duration_s': 2.0})
         assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) > 10, 30.0), 'states missing'
+        assert probe.wait_for(lambda: road_pub.get_subscription_count() >= 1, 30.0), 'the plant never matched'
         for bad in (joint_state(['road'], 0, position=[float('nan')], velocity=[0.0]),
                     joint_state(['road'], 0, position=[0.0, 1.0], velocity=[0.0]),
                     joint_state(['body'], 0, position=[0.0], velocity=[0.0]),
