@@ -1,0 +1,110 @@
+"""launch/rig.launch.py's own Python, run without ros2 launch: its arguments, the nodes it builds, their file.
+
+`launch`, `launch_ros` and `ament_index_python` are not on PyPI; small stand-ins that keep
+what they are given take their place, so the file's argument handling and node list are
+checked here and only the process handling is left to a real launch (docs/testing.md).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+import types
+from pathlib import Path
+
+import pytest
+
+from skyhook_bringup.rig_plan import load_parameters
+
+LAUNCH_FILE = Path(__file__).resolve().parents[3] / 'ros2_ws' / 'src' / 'skyhook_bringup' / 'launch' / 'rig.launch.py'
+CONFIG = LAUNCH_FILE.parents[1] / 'config' / 'paper.yaml'
+
+
+class Kept:
+    """Any launch action: keeps its arguments."""
+
+    def __init__(self, *args, **kwargs):
+        self.args, self.kwargs = args, kwargs
+
+
+class LaunchConfiguration:
+    def __init__(self, name):
+        self.name = name
+
+    def perform(self, context):
+        return context.launch_configurations[self.name]
+
+
+@pytest.fixture()
+def launch_file(monkeypatch, tmp_path):
+    stand_ins = {
+        'launch': {'LaunchDescription': Kept},
+        'launch.actions': {name: Kept for name in ('DeclareLaunchArgument', 'EmitEvent', 'OpaqueFunction',
+                                                   'RegisterEventHandler')},
+        'launch.event_handlers': {'OnProcessExit': Kept, 'OnShutdown': Kept},
+        'launch.events': {'Shutdown': Kept},
+        'launch.substitutions': {'LaunchConfiguration': LaunchConfiguration},
+        'launch_ros': {}, 'launch_ros.actions': {'Node': Kept},
+        'ament_index_python': {},
+        'ament_index_python.packages': {'get_package_share_directory': lambda package: str(LAUNCH_FILE.parents[1])},
+    }
+    for name, attrs in stand_ins.items():
+        module = types.ModuleType(name)
+        module.__dict__.update(attrs)
+        monkeypatch.setitem(sys.modules, name, module)
+    monkeypatch.chdir(tmp_path)
+    spec = importlib.util.spec_from_file_location('rig_launch', LAUNCH_FILE)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _run(module, **arguments):
+    """The nodes the launch would start: (executable -> Node stand-in, merged parameters)."""
+    *declared, opaque = module.generate_launch_description().args[0]
+    defaults = {a.args[0]: a.kwargs['default_value'] for a in declared}
+    assert set(defaults) == {name for name, _, _ in module.ARGUMENTS}
+    context = types.SimpleNamespace(launch_configurations={**defaults, **arguments})
+    actions = opaque.kwargs['function'](context)
+    nodes = {a.kwargs['executable']: a for a in actions if 'executable' in a.kwargs}
+    files = {a.kwargs['parameters'][0] for a in nodes.values()}
+    assert len(files) == 1, 'one merged parameter file for every node'
+    return nodes, load_parameters(Path(files.pop()))
+
+
+def test_the_default_launch_is_the_main_job_rig(launch_file):
+    nodes, params = _run(launch_file)
+    assert set(nodes) == {'road_node', 'plant_node', 'controller_node', 'analysis_node'}
+    paper = load_parameters(CONFIG)
+    assert params['road']['stepped_sine.freqs_hz'] == paper['road']['stepped_sine.freqs_hz']
+    controller = params['controller']
+    assert (controller['tau_s'], controller['delay_applies_to']) == (0.01, 'relative_velocity')
+    assert params['plant']['damper_mode'] == 'force'
+    assert params['analysis']['report_dir'].endswith('skyhook_rig_report')
+
+
+def test_arguments_reach_the_nodes(launch_file, tmp_path):
+    nodes, params = _run(launch_file, delay_model='coefficient', tau_s='0.02', record='true',
+                         bag=str(tmp_path / 'bag'), freqs_hz='[1.0, 5.0]', dwell_s='4.0', mode='realtime')
+    assert 'recorder_node' in nodes
+    assert params['recorder']['output'] == str(tmp_path / 'bag')
+    assert params['plant']['damper_mode'] == 'semi_active'
+    assert params['plant']['mode'] == 'realtime'
+    assert params['controller']['tau_s'] == 0.02
+    road = params['road']
+    assert (road['stepped_sine.freqs_hz'], road['stepped_sine.dwell_s']) == ([1.0, 5.0], [4.0])
+
+
+def test_the_passive_model_has_no_controller_and_a_harmonic_road_its_frequency(launch_file):
+    nodes, params = _run(launch_file, delay_model='passive', profile='harmonic', freq_hz='2.5', duration_s='3.0')
+    assert 'controller_node' not in nodes
+    assert params['plant']['damper_mode'] == 'passive'
+    road = params['road']
+    assert (road['profile'], road['harmonic.freq_hz'], road['harmonic.duration_s']) == ('harmonic', 2.5, 3.0)
+    assert params['plant']['duration_s'] == 3.0
+
+
+@pytest.mark.parametrize('argument, value', [('delay_model', 'bogus'), ('observer_transport', 'carrier-pigeon')])
+def test_a_bad_argument_is_refused_with_its_name(launch_file, argument, value):
+    with pytest.raises(ValueError, match=argument):
+        _run(launch_file, **{argument: value})
