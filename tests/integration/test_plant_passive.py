@@ -167,10 +167,14 @@ def test_each_road_through_the_road_node_is_its_profile_and_the_plant_the_replic
         road_proc = NodeProcess('skyhook_plant', 'road_node', tmp_path / 'road.log', {**road, 'min_subscribers': 2})
         plant = NodeProcess('skyhook_plant', 'plant_node', tmp_path / 'plant.log', {
             'damper_mode': 'passive', 'min_state_subscribers': 1, 'duration_s': duration_s})
-        assert wait_all([plant], timeout_s=60.0), plant.log_text()[-2000:]
-        assert (plant.stop(), road_proc.stop()) == (0, 0), road_proc.log_text()[-2000:]
         steps = round(duration_s * 1000)
-        assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= steps + 1, 10.0), 'states missing'
+        # The data is what this test checks (clean exits are checked elsewhere): wait for it,
+        # not for the processes to end.
+        assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= steps + 1
+                              and stamp_to_ns(probe.messages[ROAD_PROFILE][-1].header.stamp) >= steps * 1_000_000
+                              and 'plant done (duration reached)' in plant.log_text(), 60.0), plant.log_text()[-2000:]
+        plant.stop()
+        road_proc.stop()
     profile = profile_from_parameters(road)
     stamps = np.array([stamp_to_ns(m.header.stamp) for m in probe.messages[ROAD_PROFILE]])
     published = np.array([[m.position[0], m.velocity[0]] for m in probe.messages[ROAD_PROFILE]])
