@@ -130,3 +130,34 @@ def test_the_first_state_is_re_sent_until_it_is_answered():
     assert loop.run(2 * H_NS) == 0
     assert rig.resends == 2 and loop.counts['state_resends'] == 2
     assert rig.events == [('resend', 0), ('resend', 0)] and loop.counts['command_timeouts'] == 0
+
+
+def test_the_first_answer_may_take_longer_than_command_timeout_s():
+    """Step 0's answer waits first_command_timeout_s (discovery), every later one command_timeout_s."""
+    import time
+    started = time.monotonic()
+    answer_after_s = 0.15
+
+    def answer(t_ns, state):
+        if t_ns == 0:
+            return None
+        return None if t_ns == 3 * H_NS else (t_ns, 1.0, 0.1)
+    rig = ScriptedRig(answer)
+    original_wait = rig.wait_command
+
+    def wait_command(timeout_s):
+        original_wait(timeout_s)
+        if not rig.pending and len(rig.states) == 1 and time.monotonic() - started > answer_after_s:
+            rig.pending.append((0, 1.0, 0.1))
+    rig.wait_command = wait_command
+    loop = make_loop(rig, steps=5, command_timeout_s=0.05, first_command_timeout_s=5.0)
+    assert loop.run(5 * H_NS) == 0
+    assert rig.events[0] == ('fallback', 3 * H_NS), 'step 0 was answered late, not timed out'
+    assert loop.counts['command_timeouts'] == 1
+
+
+def test_no_first_answer_within_first_command_timeout_s_is_reported_as_such():
+    rig = ScriptedRig(lambda t_ns, state: None)
+    loop = make_loop(rig, steps=2, command_timeout_s=5.0, first_command_timeout_s=0.02, stop_on_command_timeout=True)
+    assert loop.run(2 * H_NS) == 3
+    assert rig.events == [('first_fallback', 0)]

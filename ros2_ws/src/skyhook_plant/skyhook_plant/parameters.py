@@ -29,6 +29,9 @@ PLANT = ParameterSpec('plant', [
     Parameter('clock_every_n', 1, f'publish {CLOCK} every n-th step', minimum=1),
     Parameter('publish_signals', True, f'publish {PLANT_SIGNALS} every step'),
     Parameter('command_timeout_s', 1.0, 'wall time to wait for a command before falling back', 's', **POSITIVE),
+    Parameter('first_command_timeout_s', 30.0, 'lockstep: wall time to wait for the answer to a run\'s first state '
+              'before falling back (DDS may still be matching the controller\'s command writer to this plant)', 's',
+              **POSITIVE),
     Parameter('command_resend_s', 0.5, 'lockstep: re-send the first state after this wall time without an answer '
               '(0 = never); a controller\'s command writer can match this plant after the plant matched it', 's',
               **NON_NEGATIVE),

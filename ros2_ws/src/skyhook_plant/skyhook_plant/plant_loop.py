@@ -54,7 +54,8 @@ class PlantTransport(Protocol):
         """Count (and report) one rejected message."""
 
     def report(self, event: str, t_ns: int) -> None:
-        """Say what happened: 'resend', 'fallback', 'resumed' or 'road_timeout'."""
+        """Say what happened: 'resend', 'first_fallback' (no answer to the first state),
+        'fallback', 'resumed' or 'road_timeout'."""
 
     def housekeeping(self) -> None:
         """Periodic work of the surroundings (services, diagnostics)."""
@@ -70,15 +71,17 @@ class PlantLoop:
         needs_command: False for a passive plant (no controller).
         publish_signals: hand each step's derived signals to the transport.
         clock_every_n: send the clock with every n-th state.
-        command_timeout_s, command_resend_s, road_timeout_s: wall-time limits (see
-            docs/nodes/plant_node.md); resend 0 = never.
+        command_timeout_s, first_command_timeout_s, command_resend_s, road_timeout_s:
+            wall-time limits (see docs/nodes/plant_node.md); resend 0 = never; the first
+            command's limit defaults to command_timeout_s.
         stop_on_command_timeout: exit with code 3 instead of carrying on in fail-safe.
         rate_factor, realtime_wait_fraction: realtime pacing.
     """
 
     def __init__(self, core: PlantCore, transport: PlantTransport, stop, *, needs_command: bool = True,
                  publish_signals: bool = False, clock_every_n: int = 1, command_timeout_s: float = 1.0,
-                 command_resend_s: float = 0.0, road_timeout_s: float = 10.0,
+                 first_command_timeout_s: float | None = None, command_resend_s: float = 0.0,
+                 road_timeout_s: float = 10.0,
                  stop_on_command_timeout: bool = False, rate_factor: float = 1.0,
                  realtime_wait_fraction: float = 0.5, road: RoadSampleBuffer | None = None):
         self.core = core
@@ -89,6 +92,8 @@ class PlantLoop:
         self._publish_signals = publish_signals
         self._clock_every_n = clock_every_n
         self._command_timeout_s = command_timeout_s
+        self._first_command_timeout_s = command_timeout_s if first_command_timeout_s is None \
+            else first_command_timeout_s
         self._command_resend_s = command_resend_s
         self._road_timeout_s = road_timeout_s
         self._stop_on_command_timeout = stop_on_command_timeout
@@ -265,8 +270,9 @@ class PlantLoop:
                     return core.damper_hold(None, None, fallback=True)
                 now = time.monotonic()
                 if deadline is None:
-                    deadline = now + self._command_timeout_s
-                    if self._answered_ns is None and self._command_resend_s > 0:
+                    first = self._answered_ns is None
+                    deadline = now + (self._first_command_timeout_s if first else self._command_timeout_s)
+                    if first and self._command_resend_s > 0:
                         resend_at = now + self._command_resend_s
                 elif resend_at is not None and now >= resend_at and now < deadline:
                     transport.resend_state(t_ns)
@@ -274,7 +280,7 @@ class PlantLoop:
                     transport.report('resend', t_ns)
                     resend_at = now + self._command_resend_s
                 if now >= deadline:
-                    self._enter_fallback(t_ns)
+                    self._enter_fallback(t_ns, first=self._answered_ns is None)
                     if self._stop_on_command_timeout:
                         self.end_reason = 'command timeout'
                         return None
@@ -318,11 +324,11 @@ class PlantLoop:
             elif stamp > newest_stamp:
                 newest, newest_stamp = (force, vr), stamp
 
-    def _enter_fallback(self, t_ns: int) -> None:
+    def _enter_fallback(self, t_ns: int, first: bool = False) -> None:
         self.fallback = True
         self._controller_seen_in_fallback = False
         self.counts['command_timeouts'] += 1
-        self._transport.report('fallback', t_ns)
+        self._transport.report('first_fallback' if first else 'fallback', t_ns)
 
     def _leave_fallback(self, t_ns: int) -> None:
         self.fallback = False

@@ -53,6 +53,7 @@ class PlantNode(Node):
         self._publish_signals = p['publish_signals']
         self._command_timeout_s = p['command_timeout_s']
         self._command_resend_s = p['command_resend_s']
+        self._first_command_timeout_s = p['first_command_timeout_s']
         self._on_command_timeout = p['on_command_timeout']
         self._road_timeout_s = p['road_timeout_s']
         self._startup_timeout_s = p['startup_timeout_s']
@@ -93,7 +94,8 @@ class PlantNode(Node):
         self._loop = PlantLoop(
             self._core, self, stop, road=self._road, needs_command=self._needs_command,
             publish_signals=self._publish_signals, clock_every_n=p['clock_every_n'],
-            command_timeout_s=self._command_timeout_s, command_resend_s=self._command_resend_s,
+            command_timeout_s=self._command_timeout_s, first_command_timeout_s=self._first_command_timeout_s,
+            command_resend_s=self._command_resend_s,
             road_timeout_s=self._road_timeout_s, stop_on_command_timeout=self._on_command_timeout == 'stop',
             rate_factor=p['rate_factor'], realtime_wait_fraction=p['realtime_command_wait'])
         self.get_logger().info(
@@ -171,9 +173,11 @@ class PlantNode(Node):
             logger.warning(
                 f'no answer to the state at t = {t_ns * 1e-9:.6f} s after command_resend_s = {self._command_resend_s} '
                 "s: sent it again (the controller's command writer may not have matched this plant yet)")
-        elif event == 'fallback':
+        elif event in ('fallback', 'first_fallback'):
+            limit = (f'first_command_timeout_s = {self._first_command_timeout_s}' if event == 'first_fallback'
+                     else f'command_timeout_s = {self._command_timeout_s}')
             logger.error(
-                f'no damper command for t = {t_ns * 1e-9:.6f} s within command_timeout_s = {self._command_timeout_s} '
+                f'no damper command for t = {t_ns * 1e-9:.6f} s within {limit} '
                 f's: fail-safe damping zeta = {self._core.config.fallback_zeta} '
                 f'({"carrying on" if self._on_command_timeout == "fallback" else "stopping"})')
             self._publish_diagnostics()
