@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.duration import Duration
+from rig_fixture import Rig
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from topic_probe import TopicProbe, last_status
 
-from skyhook_bringup.node_processes import NodeProcess, wait_all
 from skyhook_common.stamps import set_stamp
 from skyhook_common.topics import CLOCK, DIAGNOSTICS, PLANT_SIGNALS, PLANT_STATE, ROAD_PROFILE
 
@@ -25,13 +25,12 @@ def run_rig(tmp_path, tag, during=None, state_subscribers=1):
     `during` that adds the last one decides when the run starts.
     """
     with TopicProbe({PLANT_STATE: JointState, PLANT_SIGNALS: JointState, DIAGNOSTICS: DiagnosticArray}) as probe:
-        road = NodeProcess('skyhook_plant', 'road_node', tmp_path / f'{tag}-road.log', ROAD)
-        plant = NodeProcess('skyhook_plant', 'plant_node', tmp_path / f'{tag}-plant.log', {
-            'damper_mode': 'passive', 'min_state_subscribers': state_subscribers, 'duration_s': STEPS * 1e-3})
+        rig = Rig(tmp_path / tag, {'road': ROAD, 'plant': {'damper_mode': 'passive', 'duration_s': STEPS * 1e-3}},
+                  extra_readers={PLANT_STATE: state_subscribers, PLANT_SIGNALS: 1}).start()
         if during is not None:
             during(probe)
-        assert wait_all([plant], timeout_s=120.0), plant.log_text()[-2000:]
-        assert (plant.stop(), road.stop()) == (0, 0), plant.log_text()[-2000:]
+        assert rig.wait_for_plant() == 0, rig.tail()
+        rig.assert_clean_stop()
         assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= STEPS + 1, 10.0), 'states missing'
         states = np.array([[*m.position, *m.velocity] for m in probe.messages[PLANT_STATE]])
         signals = np.array([m.position for m in probe.messages[PLANT_SIGNALS]])
@@ -77,18 +76,12 @@ def test_a_flood_of_bad_road_messages_is_rejected_and_changes_nothing(clean_run,
 
 
 def test_a_second_clock_is_reported(tmp_path):
-    def second_clock(probe):
-        pub = probe.publisher(Clock, CLOCK)
-        pub.publish(Clock())
     long_road = dict(ROAD, **{'stepped_sine.dwell_s': [10.0]})
     with TopicProbe({PLANT_STATE: JointState, DIAGNOSTICS: DiagnosticArray}) as probe:
         pub = probe.publisher(Clock, CLOCK)
-        road = NodeProcess('skyhook_plant', 'road_node', tmp_path / 'road.log', long_road)
-        plant = NodeProcess('skyhook_plant', 'plant_node', tmp_path / 'plant.log', {
-            'damper_mode': 'passive', 'min_state_subscribers': 1, 'duration_s': 20.0})
+        rig = Rig(tmp_path, {'road': long_road, 'plant': {'damper_mode': 'passive'}}, readers=[PLANT_STATE]).start()
         seen = probe.wait_for(lambda: any(s.message.endswith('two sim clocks') for a in probe.messages[DIAGNOSTICS]
                                           for s in a.status), 60.0)
         pub.publish(Clock())
-        plant.stop()
-        road.stop()
+        rig.stop()
     assert seen, 'plant diagnostics never reported the second /clock publisher'

@@ -7,10 +7,11 @@ import time
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
+from rig_fixture import Rig
 from sensor_msgs.msg import JointState
 from topic_probe import TopicProbe, last_status
 
-from skyhook_bringup.node_processes import NodeProcess, wait_all
+from skyhook_bringup.node_processes import wait_all
 from skyhook_common.stamps import set_stamp, stamp_to_ns
 from skyhook_common.topics import DAMPER_COMMAND, DIAGNOSTICS, PLANT_STATE, ROAD_PROFILE
 
@@ -51,12 +52,13 @@ def test_bad_commands_are_rejected_and_a_silent_controller_triggers_the_fail_saf
     controller = FakeController(silent_from_s=0.5, silent_until_s=1.5)
     with TopicProbe({PLANT_STATE: JointState, DIAGNOSTICS: DiagnosticArray}, on_message=controller) as probe:
         controller.publisher = probe.publisher(JointState, DAMPER_COMMAND)
-        road = NodeProcess('skyhook_plant', 'road_node', tmp_path / 'road.log', {
-            'profile': 'harmonic', 'harmonic.freq_hz': 2.0, 'harmonic.duration_s': 3.0})
-        plant = NodeProcess('skyhook_plant', 'plant_node', tmp_path / 'plant.log', {
-            'damper_mode': 'force', 'command_timeout_s': 0.3, 'on_command_timeout': 'fallback'})
-        assert wait_all([road, plant], timeout_s=90.0), plant.log_text()[-3000:]
-        assert (road.stop(), plant.stop()) == (0, 0), plant.log_text()[-3000:]
+        rig = Rig(tmp_path, {'road': {'profile': 'harmonic', 'harmonic.freq_hz': 2.0, 'harmonic.duration_s': 3.0},
+                             'plant': {'damper_mode': 'force', 'command_timeout_s': 0.3,
+                                       'on_command_timeout': 'fallback'}},
+                  readers=[PLANT_STATE], only=('road', 'plant')).start()   # the probe is the controller
+        plant = rig['plant']
+        assert rig.wait_for_plant(90.0) == 0 and wait_all([rig['road']], timeout_s=30.0), rig.tail()
+        rig.assert_clean_stop()
         assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= 3001, 5.0), 'states missing'
         log = plant.log_text()
         status, values = last_status(probe.messages[DIAGNOSTICS])
@@ -75,10 +77,8 @@ def test_bad_commands_are_rejected_and_a_silent_controller_triggers_the_fail_saf
 def test_bad_road_samples_are_rejected_and_the_run_is_not_disturbed(tmp_path):
     with TopicProbe({PLANT_STATE: JointState, DIAGNOSTICS: DiagnosticArray}) as probe:
         road_pub = probe.publisher(JointState, ROAD_PROFILE)
-        road = NodeProcess('skyhook_plant', 'road_node', tmp_path / 'road.log', {
-            'profile': 'harmonic', 'harmonic.freq_hz': 2.0, 'harmonic.duration_s': 2.0})
-        plant = NodeProcess('skyhook_plant', 'plant_node', tmp_path / 'plant.log', {
-            'damper_mode': 'passive', 'min_state_subscribers': 1, 'duration_s': 2.0})
+        rig = Rig(tmp_path, {'road': {'profile': 'harmonic', 'harmonic.freq_hz': 2.0, 'harmonic.duration_s': 2.0},
+                             'plant': {'damper_mode': 'passive'}}, readers=[PLANT_STATE]).start()
         assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) > 10, 30.0), 'states missing'
         assert probe.wait_for(lambda: road_pub.get_subscription_count() >= 1, 30.0), 'the plant never matched'
         for bad in (joint_state(['road'], 0, position=[float('nan')], velocity=[0.0]),
@@ -86,8 +86,8 @@ def test_bad_road_samples_are_rejected_and_the_run_is_not_disturbed(tmp_path):
                     joint_state(['body'], 0, position=[0.0], velocity=[0.0]),
                     joint_state(['road'], 1_000_000, position=[0.5], velocity=[0.0])):
             road_pub.publish(bad)
-        assert wait_all([road, plant], timeout_s=60.0)
-        assert (road.stop(), plant.stop()) == (0, 0), plant.log_text()[-3000:]
+        assert rig.wait_for_plant(60.0) == 0 and wait_all([rig['road']], timeout_s=30.0), rig.tail()
+        rig.assert_clean_stop()
         assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= 2001, 5.0), 'states missing'
         _, values = last_status(probe.messages[DIAGNOSTICS])
     assert values['rejected /road/profile not_finite:position'] == '1'
@@ -123,13 +123,13 @@ def test_a_lost_first_answer_gets_the_state_re_sent_not_the_fail_safe(tmp_path):
     controller = LateMatchingController()
     with TopicProbe({PLANT_STATE: JointState}, on_message=controller) as probe:
         controller.publisher = probe.publisher(JointState, DAMPER_COMMAND)
-        road = NodeProcess('skyhook_plant', 'road_node', tmp_path / 'road.log', {
-            'profile': 'harmonic', 'harmonic.freq_hz': 2.0, 'harmonic.duration_s': 0.5})
-        plant = NodeProcess('skyhook_plant', 'plant_node', tmp_path / 'plant.log', {
-            'damper_mode': 'force', 'command_timeout_s': 5.0, 'command_resend_s': 0.3,
-            'summary_file': str(tmp_path / 'summary.json')})
-        assert wait_all([road, plant], timeout_s=90.0), plant.log_text()[-3000:]
-        assert (road.stop(), plant.stop()) == (0, 0), plant.log_text()[-3000:]
+        rig = Rig(tmp_path, {'road': {'profile': 'harmonic', 'harmonic.freq_hz': 2.0, 'harmonic.duration_s': 0.5},
+                             'plant': {'damper_mode': 'force', 'command_timeout_s': 5.0, 'command_resend_s': 0.3,
+                                       'summary_file': str(tmp_path / 'summary.json')}},
+                  readers=[PLANT_STATE], only=('road', 'plant')).start()   # the probe is the controller
+        plant = rig['plant']
+        assert rig.wait_for_plant(90.0) == 0 and wait_all([rig['road']], timeout_s=30.0), rig.tail()
+        rig.assert_clean_stop()
         assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= 502, 5.0), 'states missing'
     summary = json.loads((tmp_path / 'summary.json').read_text())
     assert summary['state_resends'] >= 1 and summary['repeated_commands'] >= 1, summary

@@ -13,11 +13,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
+from rig_fixture import Rig
 from sensor_msgs.msg import JointState
 from topic_probe import TopicProbe
 
 from skyhook_analysis.numerics.replica import simulate, steady_amplitude
-from skyhook_bringup.node_processes import NodeProcess, wait_all
 from skyhook_common.stamps import stamp_to_ns
 from skyhook_common.topics import DAMPER_COMMAND, DIAGNOSTICS, PLANT_SIGNALS, PLANT_STATE, SIGNAL_NAMES
 from skyhook_common.vehicle import QuarterCarParams
@@ -35,51 +35,36 @@ TOPICS = (PLANT_STATE, DAMPER_COMMAND, PLANT_SIGNALS)
 
 def run_rig(logs, duration_s: float, road: dict, plant: dict, controller: dict):
     """Run the lockstep rig for duration_s; (states, commands, signals) as lists of messages."""
-    recorder = TopicProbe({**{topic: JointState for topic in TOPICS}, DIAGNOSTICS: DiagnosticArray},
-                          name='closed_loop_probe')
-    procs = []
-    try:
-        ctrl = NodeProcess('skyhook_controller', 'controller_node', logs / 'controller.log',
-                           {'diagnostics_period_s': 0.2, **controller})
-        procs.append(ctrl)
-        # Both ends must have matched before the first state: the probe's reader (seen from
-        # here) and the controller's command writer (its diagnostics count its subscribers).
-        assert recorder.wait_for(lambda: recorder.publisher_count(DAMPER_COMMAND) >= 1 and any(
-            kv.key == 'command_subscribers' and int(kv.value) >= 1
-            for array in recorder.messages[DIAGNOSTICS] for status in array.status for kv in status.values), 30.0)
-        road_proc = NodeProcess('skyhook_plant', 'road_node', logs / 'road.log', {'min_subscribers': 1, **road})
-        procs.append(road_proc)
-        plant_proc = NodeProcess('skyhook_plant', 'plant_node', logs / 'plant.log', {
-            'duration_s': duration_s, 'min_state_subscribers': 2, 'publish_signals': True, **plant})
-        procs.append(plant_proc)
-        assert recorder.wait_for(lambda: recorder.publisher_count(PLANT_STATE) >= 1, 30.0)
-        finished = wait_all([plant_proc], timeout_s=120.0)
-        assert finished and plant_proc.returncode == 0, plant_proc.log_text()[-3000:]
+    with TopicProbe({**{topic: JointState for topic in TOPICS}, DIAGNOSTICS: DiagnosticArray},
+                    name='closed_loop_probe') as probe, \
+            Rig(logs, {'road': road, 'plant': {'duration_s': duration_s, 'publish_signals': True, **plant},
+                       'controller': controller}, readers=TOPICS).start() as rig:
+        assert rig.wait_for_plant() == 0, rig.tail()
         steps = round(duration_s * 1000)
-        # /plant/signals may start a few steps late: the plant waits for its state
-        # subscribers only, so the recorder's signals reader can match after step 0
-        last_signal = (steps - 1) * H_NS
-        counts = lambda: {t: len(m) for t, m in recorder.messages.items()}  # noqa: E731
-        assert recorder.wait_for(lambda: len(recorder.messages[PLANT_STATE]) >= steps + 1
-                                 and len(recorder.messages[DAMPER_COMMAND]) >= steps
-                                 and recorder.messages[PLANT_SIGNALS]
-                                 and stamp_to_ns(recorder.messages[PLANT_SIGNALS][-1].header.stamp) == last_signal,
-                                 20.0), counts()
-        codes = [p.stop() for p in procs]
-        assert codes == [0, 0, 0], [p.log_text()[-2000:] for p in procs]
-        return (list(recorder.messages[PLANT_STATE]), list(recorder.messages[DAMPER_COMMAND]),
-                list(recorder.messages[PLANT_SIGNALS]))
-    finally:
-        for p in procs:
-            p.stop()
-        recorder.close()
+        counts = lambda: {t: len(m) for t, m in probe.messages.items()}  # noqa: E731
+        assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= steps + 1
+                              and len(probe.messages[DAMPER_COMMAND]) >= steps
+                              and len(probe.messages[PLANT_SIGNALS]) >= steps, 20.0), (counts(), rig.tail())
+        rig.assert_clean_stop()
+        return (list(probe.messages[PLANT_STATE]), list(probe.messages[DAMPER_COMMAND]),
+                list(probe.messages[PLANT_SIGNALS]))
+
+
+def unique_by_stamp(messages, values) -> dict:
+    """{stamp: values(message)}; a message sent twice (the plant re-sends its first state
+    until the controller's writer has matched it, which answers it again) must repeat itself."""
+    out = {}
+    for m in messages:
+        stamp, value = stamp_to_ns(m.header.stamp), values(m)
+        assert out.setdefault(stamp, value) == value, f'two different messages stamped {stamp} ns'
+    return out
 
 
 def as_arrays(states, commands, signals):
-    stamps = np.array([stamp_to_ns(m.header.stamp) for m in states])
-    x = np.array([[m.position[0], m.velocity[0], m.position[1], m.velocity[1]] for m in states])
-    by_stamp = {stamp_to_ns(m.header.stamp): (m.effort[0], m.velocity[0]) for m in commands}
-    assert len(by_stamp) == len(commands), 'one command per state stamp'
+    by_state = unique_by_stamp(states, lambda m: (m.position[0], m.velocity[0], m.position[1], m.velocity[1]))
+    stamps = np.array(sorted(by_state))
+    x = np.array([by_state[s] for s in stamps])
+    by_stamp = unique_by_stamp(commands, lambda m: (m.effort[0], m.velocity[0]))
     cmd = np.array([by_stamp[s] for s in stamps[:-1]])
     i_force = SIGNAL_NAMES.index('damper_force')
     applied = {stamp_to_ns(m.header.stamp): m.position[i_force] for m in signals}
@@ -145,9 +130,9 @@ def test_commands_are_the_law_delayed_by_exactly_tau(tmp_path, model, applies_to
     switches = np.count_nonzero(np.diff(cmd[n_delay:, 0] / np.where(cmd[n_delay:, 1] == 0, 1, cmd[n_delay:, 1]) > 100))
     assert switches > 10, 'the law must switch often for this test to mean something'
     expected_force = expected_applied_force(x, cmd, damper_mode)
-    seen = np.array([k for k in range(steps) if k * H_NS in applied])
-    assert len(seen) > steps - 100 and seen[-1] == steps - 1
-    assert np.array_equal([applied[k * H_NS] for k in seen], expected_force[seen])
+    # The plant waits for the probe's /plant/signals reader too: every step's force is seen.
+    assert sorted(applied) == [k * H_NS for k in range(steps)]
+    assert np.array_equal([applied[k * H_NS] for k in range(steps)], expected_force)
     sim = simulate(VEHICLE, PlantConfig(damper_mode=damper_mode), HarmonicRoad(amplitude_m=0.01, freq_hz=2.5),
                    duration_s, law=make_law('skyhook_on_off', VEHICLE),
                    delay=DelayConfig(tau_s=tau_s, applies_to=applies_to))

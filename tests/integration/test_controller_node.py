@@ -209,12 +209,16 @@ def test_controller_with_sim_time_subscribes_to_clock_only_to_measure_state_age(
         drv = StateDriver(ros_node)
         drv.wait_connected()
         drv.diagnostics(until=lambda values: True)      # up and publishing: its endpoints are announced
-        deadline = time.monotonic() + 5.0               # discovery may still be on its way: look a while
-        while time.monotonic() < deadline:
-            clock_subscribers = controller_endpoints(ros_node.get_subscriptions_info_by_topic(topics.CLOCK))
-            if len(clock_subscribers) != 0 and clock_subscriptions:
-                break
-            time.sleep(0.1)
+        # A node announces its subscriptions in the order it makes (and removes) them: rclpy's
+        # /clock subscription is made and dropped before the /plant/state one, the controller's
+        # own /clock subscription after it. So once the last expected one is seen, the graph
+        # holds all of them: no window of time to wait out.
+        last = topics.CLOCK if clock_subscriptions else topics.PLANT_STATE
+        deadline = time.monotonic() + 30.0
+        while not controller_endpoints(ros_node.get_subscriptions_info_by_topic(last)):
+            assert time.monotonic() < deadline, f'the controller never announced its {last} subscription'
+            time.sleep(0.05)
+        clock_subscribers = controller_endpoints(ros_node.get_subscriptions_info_by_topic(topics.CLOCK))
         assert controller_endpoints(ros_node.get_publishers_info_by_topic(topics.DIAGNOSTICS))
         assert len(clock_subscribers) == clock_subscriptions, proc.log_text()
         assert proc.stop() == 0, proc.log_text()

@@ -7,9 +7,9 @@ import math
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
+from rig_fixture import Rig
 from topic_probe import TopicProbe
 
-from skyhook_bringup.node_processes import NodeProcess, wait_all
 from skyhook_common.topics import DIAGNOSTICS
 
 pytestmark = pytest.mark.integration
@@ -27,24 +27,19 @@ def controller_values(probe):
 def test_realtime_plant_gets_answers_and_the_controller_reports_state_age(tmp_path):
     duration_s = 2.0
     with TopicProbe({DIAGNOSTICS: DiagnosticArray}) as probe:
-        ctrl = NodeProcess('skyhook_controller', 'controller_node', tmp_path / 'controller.log',
-                           {'use_sim_time': True, 'tau_s': 0.01, 'diagnostics_period_s': 0.2,
-                            'measure_state_age': True})
-        road = NodeProcess('skyhook_plant', 'road_node', tmp_path / 'road.log',
-                           {'profile': 'harmonic', 'harmonic.freq_hz': 1.3})
-        plant = NodeProcess('skyhook_plant', 'plant_node', tmp_path / 'plant.log',
-                            {'mode': 'realtime', 'duration_s': duration_s,
-                             'summary_file': str(tmp_path / 'summary.json')})
-        try:
-            assert wait_all([plant], 60.0) and plant.returncode == 0, plant.log_text()[-2000:]
+        rig = Rig(tmp_path, {'controller': {'use_sim_time': True, 'tau_s': 0.01, 'diagnostics_period_s': 0.2,
+                                            'measure_state_age': True},
+                             'road': {'profile': 'harmonic', 'harmonic.freq_hz': 1.3},
+                             'plant': {'mode': 'realtime', 'duration_s': duration_s,
+                                       'summary_file': str(tmp_path / 'summary.json')}}).start()
+        with rig:
+            assert rig.wait_for_plant(60.0) == 0, rig.tail()
             summary = json.loads((tmp_path / 'summary.json').read_text())
             assert summary['steps'] == round(duration_s * 1000)
             states = summary['steps'] + 1
             assert probe.wait_for(lambda: any(v['states_received'] == str(states) for v in controller_values(probe)),
                                   10.0), controller_values(probe)[-1:]
-        finally:
-            codes = [p.stop() for p in (ctrl, road, plant)]
-        assert codes == [0, 0, 0]
+            rig.assert_clean_stop()
     final = [v for v in controller_values(probe) if v['states_received'] == str(states)][-1]
     sent, superseded = int(final['commands_sent']), int(final['states_superseded'])
     assert final['states_rejected'] == '0' and sent + superseded == states

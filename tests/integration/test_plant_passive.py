@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from rig_fixture import Rig
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from topic_probe import TopicProbe
@@ -32,16 +33,13 @@ def passive_run(tmp_path_factory):
     logs = tmp_path_factory.mktemp('passive')
     with TopicProbe({PLANT_STATE: JointState, PLANT_SIGNALS: JointState, ROAD_PROFILE: JointState,
                      CLOCK: Clock}) as probe:
-        road = NodeProcess('skyhook_plant', 'road_node', logs / 'road.log', {
-            'profile': 'stepped_sine', 'stepped_sine.freqs_hz': list(FREQS_HZ),
-            'stepped_sine.dwell_s': [DWELL_S], 'stepped_sine.amplitude_m': AMPLITUDE_M, 'min_subscribers': 2})
-        plant = NodeProcess('skyhook_plant', 'plant_node', logs / 'plant.log', {
-            'damper_mode': 'passive', 'passive_zeta': 0.15, 'min_state_subscribers': 1, 'min_clock_subscribers': 2,
-            'duration_s': len(FREQS_HZ) * DWELL_S})
-        finished = wait_all([road, plant], timeout_s=120.0)
-        codes = road.stop(), plant.stop()
-        assert finished, plant.log_text()[-2000:]
-        assert codes == (0, 0), (road.log_text()[-2000:], plant.log_text()[-2000:])
+        rig = Rig(logs, {'road': {'profile': 'stepped_sine', 'stepped_sine.freqs_hz': list(FREQS_HZ),
+                                  'stepped_sine.dwell_s': [DWELL_S], 'stepped_sine.amplitude_m': AMPLITUDE_M},
+                         'plant': {'damper_mode': 'passive', 'passive_zeta': 0.15}}, readers=probe.messages).start()
+        assert rig.wait_for_plant() == 0, rig.tail()
+        assert wait_all([rig['road']], timeout_s=30.0), rig.tail()
+        rig.assert_clean_stop()
+        plant = rig['plant']
         expected = round(len(FREQS_HZ) * DWELL_S * 1000) + 1
         assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= expected
                               and len(probe.messages[CLOCK]) >= expected, 30.0), 'the probe missed states'
@@ -113,13 +111,12 @@ def test_realtime_mode_keeps_the_grid_and_reports_its_timing(tmp_path):
     """Paced by the wall clock: same stamps, same physics; timing figures land in the summary."""
     summary = tmp_path / 'summary.json'
     with TopicProbe({PLANT_STATE: JointState}) as probe:
-        road = NodeProcess('skyhook_plant', 'road_node', tmp_path / 'road.log', {
-            'profile': 'harmonic', 'harmonic.freq_hz': 1.3, 'harmonic.duration_s': 2.5})
-        plant = NodeProcess('skyhook_plant', 'plant_node', tmp_path / 'plant.log', {
-            'damper_mode': 'passive', 'mode': 'realtime', 'rate_factor': 1.0, 'duration_s': 2.0,
-            'min_state_subscribers': 1, 'summary_file': str(summary)})
-        assert wait_all([plant], timeout_s=60.0), plant.log_text()[-2000:]
-        assert (plant.stop(), road.stop()) == (0, 0), plant.log_text()[-2000:]
+        rig = Rig(tmp_path, {'road': {'profile': 'harmonic', 'harmonic.freq_hz': 1.3, 'harmonic.duration_s': 2.5},
+                             'plant': {'damper_mode': 'passive', 'mode': 'realtime', 'rate_factor': 1.0,
+                                       'duration_s': 2.0, 'summary_file': str(summary)}},
+                  readers=probe.messages).start()
+        assert rig.wait_for_plant(60.0) == 0, rig.tail()
+        rig.assert_clean_stop()
         assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= 2001, 5.0), 'states missing'
     import json
     result = json.loads(summary.read_text())
@@ -134,12 +131,11 @@ def test_plant_announces_its_parameters_again_at_the_end_of_a_run(tmp_path):
     from rcl_interfaces.msg import ParameterEvent
     from rclpy.parameter import parameter_value_to_python
     with TopicProbe({PLANT_STATE: JointState, '/parameter_events': ParameterEvent}) as probe:
-        road = NodeProcess('skyhook_plant', 'road_node', tmp_path / 'road.log', {
-            'profile': 'harmonic', 'harmonic.freq_hz': 1.3, 'harmonic.duration_s': 0.5})
-        plant = NodeProcess('skyhook_plant', 'plant_node', tmp_path / 'plant.log', {
-            'damper_mode': 'passive', 'passive_zeta': 0.2, 'min_state_subscribers': 1})
-        assert wait_all([plant], timeout_s=60.0), plant.log_text()[-2000:]
-        assert (plant.stop(), road.stop()) == (0, 0), plant.log_text()[-2000:]
+        rig = Rig(tmp_path, {'road': {'profile': 'harmonic', 'harmonic.freq_hz': 1.3, 'harmonic.duration_s': 0.5},
+                             'plant': {'damper_mode': 'passive', 'passive_zeta': 0.2}},
+                  readers=[PLANT_STATE]).start()
+        assert rig.wait_for_plant(60.0) == 0, rig.tail()
+        rig.assert_clean_stop()
         assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= 501, 5.0), 'states missing'
         events = [e for e in probe.messages['/parameter_events'] if e.node == '/plant' and e.changed_parameters]
     assert events, 'no re-announcement from /plant'
@@ -164,17 +160,16 @@ def test_each_road_through_the_road_node_is_its_profile_and_the_plant_the_replic
     from skyhook_plant.road import profile_from_parameters
     duration_s = 2.0
     with TopicProbe({PLANT_STATE: JointState, ROAD_PROFILE: JointState}) as probe:
-        road_proc = NodeProcess('skyhook_plant', 'road_node', tmp_path / 'road.log', {**road, 'min_subscribers': 2})
-        plant = NodeProcess('skyhook_plant', 'plant_node', tmp_path / 'plant.log', {
-            'damper_mode': 'passive', 'min_state_subscribers': 1, 'duration_s': duration_s})
+        rig = Rig(tmp_path, {'road': road, 'plant': {'damper_mode': 'passive', 'duration_s': duration_s}},
+                  readers=probe.messages).start()
+        plant = rig['plant']
         steps = round(duration_s * 1000)
         # The data is what this test checks (clean exits are checked elsewhere): wait for it,
         # not for the processes to end.
         assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= steps + 1
                               and stamp_to_ns(probe.messages[ROAD_PROFILE][-1].header.stamp) >= steps * 1_000_000
                               and 'plant done (duration reached)' in plant.log_text(), 60.0), plant.log_text()[-2000:]
-        plant.stop()
-        road_proc.stop()
+        rig.stop()
     profile = profile_from_parameters(road)
     stamps = np.array([stamp_to_ns(m.header.stamp) for m in probe.messages[ROAD_PROFILE]])
     published = np.array([[m.position[0], m.velocity[0]] for m in probe.messages[ROAD_PROFILE]])

@@ -9,9 +9,10 @@ import re
 import numpy as np
 import pytest
 from recording_helpers import start_recorder, tool
+from rig_fixture import Rig
 from rosbags.rosbag2 import Reader as RosbagsReader
 
-from skyhook_bringup.node_processes import NodeProcess, NodeProcessError, find_executable, wait_all
+from skyhook_bringup.node_processes import NodeProcess, NodeProcessError, find_executable
 from skyhook_common.topics import CLOCK, DAMPER_COMMAND, DIAGNOSTICS, PLANT_SIGNALS, PLANT_STATE, ROAD_PROFILE
 from skyhook_recording import BagReader, leading_time_ns
 
@@ -31,42 +32,25 @@ def controller_available() -> bool:
 
 
 def run_rig(root, name, plant_params, with_controller=None, replay_params=None, road=True):
-    """Recorder first (after the controller, if any), then the nodes; returns (bag, plant summary, logs)."""
-    bag = root / name
+    """The recorded rig (a replay in place of the road, if given); returns (bag, plant summary, logs)."""
     summary_file = root / f'{name}.plant.json'
-    nodes = []
-    if with_controller is not None:
-        # the controller answers whoever asks: start it first; the recorder is ready once it matched
-        # the controller's commands (plant and road wait for their own subscribers)
-        nodes.append(NodeProcess('skyhook_controller', 'controller_node', root / f'{name}.controller.log',
-                                 {'use_sim_time': True, **with_controller}))
-    try:
-        recorder = start_recorder(bag, root, **({'ready_topics': [DAMPER_COMMAND]} if with_controller else {}))
-    except AssertionError:
-        for n in nodes:
-            n.stop()
-        raise
-    try:
-        nodes.append(NodeProcess('skyhook_plant', 'plant_node', root / f'{name}.plant.log',
-                                 {'min_state_subscribers': 2 if with_controller is not None else 1,
-                                  'summary_file': str(summary_file), **plant_params}))
-        if road:
-            nodes.append(NodeProcess('skyhook_plant', 'road_node', root / f'{name}.road.log',
-                                     {**ROAD, 'min_subscribers': 2, 'use_sim_time': True}))
+    overrides = {'plant': {'summary_file': str(summary_file), **plant_params}, 'road': {**ROAD, 'use_sim_time': True},
+                 'controller': {'use_sim_time': True, **(with_controller or {})}}
+    nodes = [n for n in ('recorder', 'controller', 'road', 'plant') if n != 'road' or road]
+    with Rig(root / name, overrides, record=True, only=nodes) as rig:
+        rig.start()
+        replay = None
         if replay_params is not None:
-            nodes.append(NodeProcess('skyhook_recording', 'replay_node', root / f'{name}.replay.log', replay_params))
-        plant = nodes[1] if with_controller is not None else nodes[0]
-        finished = wait_all([plant], timeout_s=90.0)
-        codes = [n.stop() for n in nodes]
-        assert finished and codes == [0] * len(nodes), '\n'.join(n.log_text()[-1500:] for n in nodes)
-    finally:
-        for n in nodes:
-            n.stop()
-        code = recorder.stop()
-    assert code == 0, recorder.log_text()
-    logs = {n.executable: n.log_text() for n in nodes}
-    logs['recorder'] = recorder.log_text()
-    return bag, json.loads(summary_file.read_text()), logs
+            replay = NodeProcess('skyhook_recording', 'replay_node', root / f'{name}.replay.log', replay_params)
+        assert rig.wait_for_plant(90.0) == 0, rig.tail()
+        codes = {'replay': replay.stop()} if replay is not None else {}
+        codes.update(rig.stop())
+        assert set(codes.values()) == {0}, (codes, rig.tail())
+        logs = {rig[n].executable: rig[n].log_text() for n in rig.node_names if n != 'recorder'}
+        logs['recorder'] = rig['recorder'].log_text()
+        if replay is not None:
+            logs['replay_node'] = replay.log_text()
+    return rig.bag, json.loads(summary_file.read_text()), logs
 
 
 def states_by_stamp(bag):
