@@ -237,7 +237,7 @@ class Replay(Node):
         stop_ns = None if cfg.stop_offset_ns is None else self.reader.start_time_ns + cfg.stop_offset_ns
         clock_period_ns = round(cfg.clock_period_s * NS_PER_S)
         last_clock_ns = None
-        wall0 = time.monotonic()
+        wall0 = None   # set at the first message: the start-up work below (logging, the first chunk) is no lag
         clock_source = f'own clock, rate {cfg.rate}' if cfg.publish_clock else f'following {rig.CLOCK}'
         self.get_logger().info(f'playing {", ".join(self.played)} from {cfg.bag} '
                                f'({clock_source})')
@@ -245,6 +245,8 @@ class Replay(Node):
         for message in self.reader.messages(self.played, start_ns=begin_ns, stop_ns=stop_ns):
             services.poll()
             t = message.log_time_ns
+            if wall0 is None:
+                wall0 = time.monotonic()
             if cfg.publish_clock:
                 if cfg.rate > 0 and not self._sleep_until(wall0 + (t - begin_ns) / NS_PER_S / cfg.rate):
                     break
