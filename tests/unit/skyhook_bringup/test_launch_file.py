@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from skyhook_bringup.rig_plan import load_parameters
+from skyhook_bringup.rig_plan import LaunchError, load_parameters
 
 LAUNCH_FILE = Path(__file__).resolve().parents[3] / 'ros2_ws' / 'src' / 'skyhook_bringup' / 'launch' / 'rig.launch.py'
 CONFIG = LAUNCH_FILE.parents[1] / 'config' / 'paper.yaml'
@@ -108,3 +108,10 @@ def test_the_passive_model_has_no_controller_and_a_harmonic_road_its_frequency(l
 def test_a_bad_argument_is_refused_with_its_name(launch_file, argument, value):
     with pytest.raises(ValueError, match=argument):
         _run(launch_file, **{argument: value})
+
+
+def test_an_unknown_parameter_in_the_config_is_refused_before_any_node(launch_file, tmp_path):
+    config = tmp_path / 'typo.yaml'
+    config.write_text(CONFIG.read_text().replace('zeta_max: 0.15', 'zeta_mx: 0.3'))
+    with pytest.raises(LaunchError, match=r"typo.yaml: /\*\*: unknown parameter 'zeta_mx' .*'zeta_max'"):
+        _run(launch_file, config=str(config))

@@ -7,6 +7,7 @@ import yaml
 
 from skyhook_bringup.rig_plan import (
     LaunchError,
+    declared_only,
     delay_model_overrides,
     load_parameters,
     plan_rig,
@@ -46,6 +47,7 @@ def test_written_file_round_trips_with_nested_sections(tmp_path):
     source = tmp_path / 'p.yaml'
     source.write_text(PARAMS)
     params = load_parameters(source)
+    params['road'] = declared_only('road', params['road'])   # /** m1 is the plant's, not the road's
     params['road']['stepped_sine.dwell_s'] = (7.0,)
     out = write_parameters(tmp_path / 'out.yaml', {'road': params['road'], 'plant': params['plant']})
     document = yaml.safe_load(out.read_text())

@@ -47,6 +47,7 @@ from skyhook_common.node_support import (
     DiagnosticsPublisher,
     PeerWatch,
     flush_publishers,
+    refuse_unknown_parameters,
     run_node,
 )
 from skyhook_common.ros import (
@@ -76,6 +77,7 @@ class AnalysisNode(Node):
         drop_time_source_subscription(self)
         self._stop = stop
         p = PARAMETERS.declare(self)
+        refuse_unknown_parameters(self)
         self.settings = AnalysisSettings(**{f.name: p[f.name] for f in dataclasses.fields(AnalysisSettings)})
         self._node_names = {'plant': p['plant_node'], 'controller': p['controller_node'], 'road': p['road_node']}
         self._source = p['configuration_source']

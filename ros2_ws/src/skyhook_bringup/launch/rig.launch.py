@@ -94,7 +94,8 @@ def _nodes(context):
             overrides['road']['harmonic.freq_hz'] = float(arg['freq_hz'])
             overrides['road']['harmonic.duration_s'] = float(arg['duration_s'])
     # One merged file, as the project's launcher writes: a dict after the file would be a
-    # wildcard entry and lose against the file's node sections.
+    # wildcard entry and lose against the file's node sections. An unknown node or parameter
+    # name (file or argument) is refused here, before any node starts (LaunchError).
     plan = plan_rig(load_parameters(arg['config']), overrides, record=record, bounded=False)
     if float(arg['duration_s']) > 0:
         plan.params['plant']['duration_s'] = float(arg['duration_s'])

@@ -3,9 +3,11 @@
 One plan serves the project's launcher, `ros2 launch skyhook_bringup rig.launch.py`, the
 soak run, the benchmarks, the sample-bag script and the tests, so the rules below are
 written once: the node list and start order, `/**` merged into every node section, the
-overrides of a run, the plant's duration from the road, and the readers each publisher
-waits for before step 0 (each DDS reader matches each topic on its own, so every topic a
-reader needs from step 0 is waited for).
+overrides of a run, every name checked against what its node declares (an unknown one
+stops the launch before anything starts), the plant's duration from the road, and the
+readers each publisher waits for before step 0 (each DDS reader matches each topic on
+its own, so every topic a reader needs from step 0 is waited for). The written file holds
+each node's declared names only: what it ran with.
 """
 
 from __future__ import annotations
@@ -20,6 +22,13 @@ import yaml
 from skyhook_common import topics
 from skyhook_common.delay_models import model_settings
 from skyhook_common.errors import ParameterError
+from skyhook_common.parameter_names import (
+    closest_name,
+    find_unknown,
+    is_ros_parameter,
+    node_names,
+    node_parameter_names,
+)
 
 DEFAULT_CONFIG = 'paper.yaml'
 
@@ -100,9 +109,12 @@ def load_parameters(path: Path) -> dict:
     """{node name: {parameter: value}} from a ROS parameter file, `/**` merged into each node.
 
     Nested mappings become dotted names (stepped_sine: {freqs_hz: ...} -> stepped_sine.freqs_hz).
+    Every name is checked (skyhook_common.parameter_names): a node section may only hold
+    names its node can declare, `/**` names some rig node declares.
 
     Raises:
-        LaunchError: the file is missing or not a ROS parameter file.
+        LaunchError: the file is missing or not a ROS parameter file, or names an
+            unknown node or parameter (one line: file, node, parameter, closest name).
     """
     try:
         document = yaml.safe_load(Path(path).read_text(encoding='utf-8'))
@@ -117,8 +129,27 @@ def load_parameters(path: Path) -> dict:
         if not isinstance(section, dict) or 'ros__parameters' not in section:
             raise LaunchError(f"{path}: section '{node}' has no ros__parameters")
         flat[node.lstrip('/')] = _flatten(section['ros__parameters'])
+    for node, values in flat.items():
+        problem = _unknown_in_section(node, values)
+        if problem:
+            raise LaunchError(f'{path}: {problem}')
     shared = flat.pop('**', {})
     return {node: {**shared, **params} for node, params in flat.items()} | {'**': shared}
+
+
+def _unknown_in_section(node: str, values: dict) -> str:
+    """'' if every name of a file's section is one its node may declare, else the problem in one line."""
+    if node == '**':
+        found = find_unknown(values, (), own=())
+        return f'/**: {found[1]}' if found else ''
+    if node not in node_names():
+        suggestion = closest_name(node, node_names())
+        return (f"unknown node '{node}' "
+                f"({f'did you mean {suggestion!r}?' if suggestion else 'rig nodes: ' + ', '.join(node_names())})")
+    # what the node may declare (any law) or declares with the section's own values (its law,
+    # e.g. one from an entry point); plan_rig checks the merged values once more
+    found = find_unknown(values, node_parameter_names(node) | node_parameter_names(node, values))
+    return f'{node}: {found[1]}' if found else ''
 
 
 def _flatten(mapping: dict, prefix: str = '') -> dict:
@@ -179,8 +210,40 @@ class RigPlan:
     with_controller: bool
 
     def write(self, path: Path) -> Path:
-        """The plan's parameter file (one section per node of the plan)."""
-        return write_parameters(path, {spec.name: self.params[spec.name] for spec in self.nodes})
+        """The plan's parameter file: one section per node of the plan, the names it declares.
+
+        `/**` names meant for other nodes are left out, so the file holds what each node ran with.
+        """
+        return write_parameters(path, {spec.name: declared_only(spec.name, self.params[spec.name])
+                                       for spec in self.nodes})
+
+
+def declared_only(node: str, values: dict) -> dict:
+    """The values of the names `node` declares (with these values, e.g. the controller's law)."""
+    declared = node_parameter_names(node, values)
+    return {name: value for name, value in values.items() if name in declared}
+
+
+def check_node_parameters(node: str, values: dict, shared: Mapping = ()) -> None:
+    """Refuse a name of `values` that `node` does not declare with these values.
+
+    A name of `shared` (the `/**` section merged in) with the shared value is meant for
+    every node; it only has to be declared by some rig node.
+
+    Raises:
+        LaunchError: one line naming the node, the parameter and the closest declared name.
+    """
+    shared = dict(shared)
+    own = {name for name in values if name not in shared or values[name] != shared[name]}
+    declared = node_parameter_names(node, values)
+    found = find_unknown(values, declared, own)
+    if not found:
+        return
+    name, message = found
+    if name in own and name in node_parameter_names(node) and not is_ros_parameter(name):
+        message = (f"unknown parameter '{name}' ({node} declares it only with other settings, "
+                   'e.g. another law)')
+    raise LaunchError(f'{node}: {message}')
 
 
 def plan_rig(params: dict, overrides: Mapping[str, Mapping] = (), record: bool = True,
@@ -195,11 +258,17 @@ def plan_rig(params: dict, overrides: Mapping[str, Mapping] = (), record: bool =
     reader counts a user gave stay.
 
     Raises:
-        LaunchError: the road is invalid, or has no end in a bounded plan.
+        LaunchError: an override names an unknown node, a node of the plan has a parameter
+            it does not declare (check_node_parameters), the road is invalid, or has no
+            end in a bounded plan.
     """
     params = {node: dict(values) for node, values in params.items()}
     shared = params.get('**', {})
     for node, values in dict(overrides).items():
+        if node not in node_names():
+            suggestion = closest_name(node, node_names())
+            raise LaunchError(f"override of unknown node '{node}'"
+                              + (f" (did you mean '{suggestion}'?)" if suggestion else ''))
         params.setdefault(node, dict(shared)).update(values)
     for name in (ROAD.name, PLANT.name):
         params.setdefault(name, dict(shared))
@@ -208,6 +277,7 @@ def plan_rig(params: dict, overrides: Mapping[str, Mapping] = (), record: bool =
              + ([ANALYSIS] if with_analysis else []) + [ROAD, PLANT])
     for spec in nodes:
         params.setdefault(spec.name, dict(shared))
+        check_node_parameters(spec.name, params[spec.name], shared)
     try:
         duration_s = road_duration_s(params[ROAD.name])
     except ParameterError as err:

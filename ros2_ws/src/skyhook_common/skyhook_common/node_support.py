@@ -16,7 +16,12 @@ from rclpy.qos import qos_profile_parameter_events
 from rclpy.signals import SignalHandlerOptions
 
 from skyhook_common.errors import EXIT_BAD_PARAMETER, EXIT_RUNTIME_FAILURE, ParameterError
+from skyhook_common.parameter_names import check_given_parameters, own_parameter_names
+from skyhook_common.ros import given_parameters
 from skyhook_common.topics import DIAGNOSTICS
+
+#: the command line rclpy was initialized with (init_ros), whose ROS arguments gave the parameters
+_ros_argv: list[str] | None = None
 
 
 class StopFlag:
@@ -38,8 +43,23 @@ class StopFlag:
 
 def init_ros(args=None) -> StopFlag:
     """rclpy.init with the nodes' own signal handling (loops check the returned flag)."""
+    global _ros_argv
+    _ros_argv = list(sys.argv if args is None else args)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     return StopFlag()
+
+
+def refuse_unknown_parameters(node) -> None:
+    """Refuse a parameter the node was given but does not declare (call once all are declared).
+
+    The rule is skyhook_common.parameter_names: a name given to this node by name must be
+    declared by it; one from a wildcard section (`/**`) by some rig node.
+
+    Raises:
+        UnknownParameterError (a ParameterError: one line, exit 2): the first such name.
+    """
+    own = own_parameter_names(sys.argv if _ros_argv is None else _ros_argv, node.get_name(), node.get_namespace())
+    check_given_parameters(given_parameters(node), set(node.list_parameters([], 0).names), own)
 
 
 class ParameterAnnouncer:

@@ -127,6 +127,11 @@ class ParameterSpec:
             raise ValueError(f'{node_name}: parameters declared twice: {", ".join(duplicates)}')
         self._by_name = dict(zip(names, self.parameters))
 
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The parameters' names, in declaration order."""
+        return tuple(self._by_name)
+
     def declare(self, node) -> dict:
         """Declare every parameter on `node` (an rclpy Node) and return {name: checked value}.
 

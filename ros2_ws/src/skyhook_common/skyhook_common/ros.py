@@ -80,6 +80,11 @@ def drop_time_source_subscription(node) -> None:
         time_source._clock_sub = None
 
 
+def given_parameters(node) -> dict:
+    """{name: value} of the parameter overrides rcl matched to `node` (files and `-p`), declared or not."""
+    return {name: parameter.value for name, parameter in node._parameter_overrides.items()}
+
+
 def decode_joint_state(wire, raw: bytes):
     """(values, problem) of a serialized JointState carrying `wire`'s fields for its names.
 

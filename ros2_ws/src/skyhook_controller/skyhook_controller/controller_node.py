@@ -32,6 +32,7 @@ from skyhook_common.node_support import (
     DiagnosticsPublisher,
     ParameterAnnouncer,
     PeerWatch,
+    refuse_unknown_parameters,
     run_node,
 )
 from skyhook_common.ros import (
@@ -69,7 +70,9 @@ class ControllerNode(Node):
         p = PARAMETERS.declare(self)
         self.vehicle = vehicle_from(p)
         cls = law_class(p['law'])
-        self.law = cls(self.vehicle, **law_parameters(p['law'], cls).declare(self))
+        law_values = law_parameters(p['law'], cls).declare(self)
+        refuse_unknown_parameters(self)
+        self.law = cls(self.vehicle, **law_values)
         self.delay = DelayConfig(tau_s=p['tau_s'], period_s=p['period_s'], applies_to=p['delay_applies_to'],
                                  initial_command=p['initial_command'], jitter_s=p['delay_jitter_s'],
                                  drop_probability=p['delay_drop_probability'], seed=p['delay_seed'])

@@ -6,12 +6,16 @@ them after `law` names the class.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from importlib.metadata import entry_points
+
+from skyhook_common.errors import ParameterError
 from skyhook_common.parameters import Parameter, ParameterSpec
 from skyhook_common.topics import CLOCK, DAMPER_COMMAND, PLANT_STATE
 from skyhook_common.vehicle import VEHICLE_PARAMETERS
 
 from .delay_queue import DELAY_APPLIES_TO, INITIAL_COMMANDS
-from .laws import Law
+from .laws import ENTRY_POINT_GROUP, Law, law_class, law_names
 
 POSITIVE = {'minimum': 0.0, 'exclusive_minimum': True}
 NON_NEGATIVE = {'minimum': 0.0}
@@ -49,3 +53,25 @@ def law_parameters(law_name: str, cls: type[Law]) -> ParameterSpec:
     """The parameters of one law (declared by the node once `law` is known)."""
     return ParameterSpec('controller', [Parameter(name, default, f'{law_name} law parameter')
                                         for name, default in cls.parameters.items()])
+
+
+def declared_names(values: Mapping | None = None) -> frozenset[str]:
+    """The names the controller declares: its own and those of the law `values` names.
+
+    Without values, or with a law that cannot be found (the node refuses that itself):
+    the parameters of every law known by name (registered or an entry point).
+    """
+    law = (values or {}).get('law', next(p.default for p in CONTROLLER.parameters if p.name == 'law'))
+    if values is not None and isinstance(law, str):
+        try:
+            return frozenset(CONTROLLER.names) | frozenset(law_class(law).parameters)
+        except ParameterError:
+            pass
+    laws = [*law_names(), *(ep.name for ep in entry_points(group=ENTRY_POINT_GROUP))]
+    names = set(CONTROLLER.names)
+    for name in laws:
+        try:
+            names.update(law_class(name).parameters)
+        except ParameterError:
+            continue
+    return frozenset(names)

@@ -24,6 +24,7 @@ from skyhook_common.node_support import (
     DiagnosticsPublisher,
     ParameterAnnouncer,
     flush_publishers,
+    refuse_unknown_parameters,
     run_node,
 )
 from skyhook_common.ros import DirectReader, ServiceResponder, decode_joint_state, ignore, rig_qos, topic_wire
@@ -45,6 +46,7 @@ class PlantNode(Node):
         if self.get_parameter('use_sim_time').value:
             raise ParameterError('use_sim_time', True, 'must be false for the plant: it publishes /clock')
         p = PARAMETERS.declare(self)
+        refuse_unknown_parameters(self)
         vehicle = vehicle_from(p)
         config = PlantConfig(period_s=p['period_s'], substeps=p['substeps'], damper_mode=p['damper_mode'],
                              passive_zeta=p['passive_zeta'], fallback_zeta=p['fallback_zeta'])

@@ -22,6 +22,7 @@ from skyhook_common.node_support import (
     DiagnosticsPublisher,
     PeerWatch,
     flush_publishers,
+    refuse_unknown_parameters,
     run_node,
 )
 from skyhook_common.ros import (
@@ -48,6 +49,7 @@ class RoadNode(Node):
         drop_time_source_subscription(self)
         self._stop = stop
         p = PARAMETERS.declare(self)
+        refuse_unknown_parameters(self)
         kind = p['profile']
         prefix = f'{kind}.'
         try:

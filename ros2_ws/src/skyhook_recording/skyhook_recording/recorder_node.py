@@ -23,7 +23,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from skyhook_common.errors import EXIT_BAD_PARAMETER, EXIT_RUNTIME_FAILURE, ParameterError
-from skyhook_common.node_support import run_node
+from skyhook_common.node_support import refuse_unknown_parameters, run_node
 from skyhook_common.ros import DirectReader, ServiceResponder, drop_time_source_subscription
 from skyhook_recording import BagError, BagWriter, OfferedQos, message_type
 from skyhook_recording.config import (
@@ -89,6 +89,7 @@ class Recorder(Node):
         drop_time_source_subscription(self)
         self._stop = stop
         p = PARAMETERS.declare(self)
+        refuse_unknown_parameters(self)
         self.config = RecorderConfig.from_specs(
             p['output'], [s for s in p['topics'] if s], chunk_size_bytes=p['chunk_size_bytes'],
             compression=p['compression'], qos_depth=p['qos_depth'], discover=p['discover'],

@@ -28,7 +28,7 @@ from rosgraph_msgs.msg import Clock
 
 from skyhook_common import topics as rig
 from skyhook_common.errors import EXIT_BAD_PARAMETER
-from skyhook_common.node_support import PeerWatch, flush_publishers, run_node
+from skyhook_common.node_support import PeerWatch, flush_publishers, refuse_unknown_parameters, run_node
 from skyhook_common.ros import DirectReader, ServiceResponder
 from skyhook_common.stamps import NS_PER_S
 from skyhook_recording import BagError, BagReader, leading_time_ns
@@ -61,6 +61,7 @@ class Replay(Node):
         super().__init__('replay')
         self._stop = stop
         p = PARAMETERS.declare(self)
+        refuse_unknown_parameters(self)
         self.config = ReplayConfig(
             bag=p['bag'], topics=tuple(t for t in p['topics'] if t),
             remap=tuple(parse_remap([r for r in p['remap'] if r]).items()),
