@@ -59,6 +59,7 @@ from skyhook_common.ros import (
     rig_qos,
     topic_wire,
 )
+from skyhook_common.sequence import OUT_OF_SEQUENCE, GridSequence
 from skyhook_common.vehicle import QuarterCarParams
 
 WATCHED_STATUS = ('skyhook_plant: plant', 'skyhook_controller: controller')
@@ -107,9 +108,12 @@ class AnalysisNode(Node):
         self._reader = DirectReader(self, [self._state_sub, self._road_sub, self._signals_sub, self._command_sub,
                                            self._config_sub, self._diagnostics_sub])
         self._wires = {topic: topic_wire(topic) for topic in topics.JOINT_STATE_LAYOUTS}
-        self._last_stamp = dict.fromkeys(self._wires, -1)
+        # Each stream on its grid (skyhook_common.sequence); the commands on the states' grid,
+        # known from the second state: commands that come before it wait in _early_commands.
+        self._sequences = {topic: GridSequence() for topic in self._wires if topic != topics.DAMPER_COMMAND}
+        self._sequences[topics.DAMPER_COMMAND] = None
+        self._early_commands = []
         self._received = dict.fromkeys(self._wires, 0)
-        self._last_values = dict.fromkeys(self._wires)
         self._repeated = dict.fromkeys(self._wires, 0)
         self._rejects = RejectCounter()
         self._config: RigConfiguration | None = None
@@ -246,28 +250,37 @@ class AnalysisNode(Node):
             self.get_logger().warning(f'rejected a {topic} message ({reason}{": " + detail if detail else ""}, '
                                    f'stamp {stamp_ns} ns); {self._rejects.total} rejected so far')
 
-    def _parse(self, topic: str, raw: bytes):
-        """(stamp_ns, values...) of a valid, in-order message, else None (counted).
+    def _parse(self, topic: str, raw: bytes) -> list:
+        """The messages (stamp_ns, values...) a received one admits on its stream's grid (counted).
 
         A message that comes again unchanged, same stamp and values (the plant re-sends its
         first state when no command answered it, and the controller answers it again), is
         counted as repeated and skipped, not rejected. Values, not bytes: the transport may
         pad a message with bytes that differ.
         """
-        wire = self._wires[topic]
-        values, problem = decode_joint_state(wire, raw)
-        if problem is None and values[0] <= self._last_stamp[topic]:
-            if values == self._last_values[topic]:
-                self._repeated[topic] += 1
-                return None
-            problem = 'stamp_not_increasing'
+        values, problem = decode_joint_state(self._wires[topic], raw)
         if problem is not None:
             self._reject(topic, problem, values[0])
-            return None
-        self._last_stamp[topic] = values[0]
-        self._last_values[topic] = values
-        self._received[topic] += 1
-        return values
+            return []
+        return self._admit(topic, values)
+
+    def _admit(self, topic: str, values) -> list:
+        sequence = self._sequences[topic]
+        if sequence is None:                # a command before the states' grid is known
+            period_ns = self._sequences[topics.PLANT_STATE].period_ns
+            if period_ns is None:
+                self._early_commands.append(values)
+                return []
+            sequence = self._sequences[topic] = GridSequence(period_ns)
+            early, self._early_commands = self._early_commands, []
+            return [row for held in early for row in self._admit(topic, held)] + self._admit(topic, values)
+        offered = sequence.offer(values[0], values)
+        if offered.repeated:
+            self._repeated[topic] += 1
+        for stamp_ns, _, reason in offered.rejected:
+            self._reject(topic, reason, stamp_ns)
+        self._received[topic] += len(offered.admitted)
+        return [row for _, row in offered.admitted]
 
     def _drain(self) -> int:
         got = 0
@@ -276,9 +289,7 @@ class AnalysisNode(Node):
                            (topics.PLANT_SIGNALS, self._signals_sub), (topics.DAMPER_COMMAND, self._command_sub)):
             rows = []
             while (raw := take(sub)) is not None:
-                values = self._parse(topic, raw)
-                if values is not None:
-                    rows.append(values)
+                rows += self._parse(topic, raw)
             if rows:
                 got += len(rows)
                 if topic == topics.PLANT_STATE:
@@ -339,7 +350,7 @@ class AnalysisNode(Node):
     def _publish_ride(self, force: bool = False) -> None:
         if self._analyzer is None:
             return
-        sim_s = max(self._last_stamp[topics.PLANT_SIGNALS], 0) * 1e-9
+        sim_s = max(self._sequences[topics.PLANT_SIGNALS].last_ns or 0, 0) * 1e-9
         if not force and sim_s < self._next_ride_s:
             return
         self._next_ride_s = sim_s + self._ride_period_s
@@ -396,6 +407,9 @@ class AnalysisNode(Node):
             else:
                 self._reader.wait(0.05)
         self._drain()
+        for topic, sequence in self._sequences.items():   # stamped where their stream never came
+            for stamp_ns, _ in (sequence.drop_held() if sequence is not None else ()):
+                self._reject(topic, OUT_OF_SEQUENCE, stamp_ns)
         if self._config is None:
             self._use_configuration(RigConfiguration({}, 'none'))
         self._solve(self._analyzer.finish())

@@ -43,6 +43,7 @@ from skyhook_common.ros import (
     rig_qos,
     topic_wire,
 )
+from skyhook_common.sequence import OUT_OF_SEQUENCE, GridSequence
 from skyhook_common.vehicle import vehicle_from
 from skyhook_controller.controller_core import OUT_OF_ORDER, REPEATED, ControllerCore
 from skyhook_controller.delay_queue import DelayConfig
@@ -51,6 +52,8 @@ from skyhook_controller.parameters import CONTROLLER as PARAMETERS
 from skyhook_controller.parameters import law_parameters
 
 POLL_S = 0.05  # longest blocking wait, so a stop signal is seen promptly
+#: no state for this long while one is held ahead of the stream: the gap before it was real
+HELD_STATE_RELEASE_S = 0.5
 AGE_SAMPLE_MASK = 63  # measure the age of every 64th answered state (one /clock take each)
 
 
@@ -81,6 +84,9 @@ class ControllerNode(Node):
         self.first_command_of_run = True
         diagnostics_period_s = p['diagnostics_period_s']
         self.core = ControllerCore(self.law, self.vehicle, self.delay, p['restart_jump_back_s'])
+        # the plant's grid: a state stamped elsewhere is rejected without displacing the run's own
+        self.state_sequence = GridSequence(round(p['period_s'] * 1e9))
+        self.restart_jump_back_ns = round(p['restart_jump_back_s'] * 1e9)
         if self.delay.rounding_warning:
             self.get_logger().warning(self.delay.rounding_warning)
 
@@ -126,6 +132,8 @@ class ControllerNode(Node):
         while not stop:
             raw = take(sub)
             if raw is None:                 # idle (every step in lockstep): housekeeping
+                if self.state_sequence.held and plant.silent_for_s() > HELD_STATE_RELEASE_S:
+                    self.release_held_state()
                 services.poll()
                 if self.diagnostics_pub.due():
                     self.publish_diagnostics()
@@ -146,6 +154,8 @@ class ControllerNode(Node):
                 raw = take(sub)
             if answer is not None:
                 self.publish_command(*answer)
+        for stamp_ns, state in self.state_sequence.drop_held():   # stamped where the plant never came
+            self.reject(OUT_OF_SEQUENCE, stamp_ns, state)
         self.publish_diagnostics()
         self.get_logger().info(f'controller done ({end_reason or "stopped by " + stop.signal_name}): '
                                f'{self.received} states, {self.sent} commands, {self.rejects.total} rejected')
@@ -167,6 +177,33 @@ class ControllerNode(Node):
         total = x1 + x2 + v1 + v2           # NaN or inf in any value makes this test fail
         if total - total != 0.0:
             return self.reject('not_finite', stamp_ns, state)
+        sequence = self.state_sequence
+        if sequence.last_ns is not None and stamp_ns < sequence.last_ns - self.restart_jump_back_ns:
+            sequence.reset()                # a new run (the core restarts its law and queue)
+        offered = sequence.offer(stamp_ns, state)
+        for stamp, rejected, reason in offered.rejected:
+            self.reject(reason, stamp, rejected)
+        if offered.repeated:
+            return self.answer(state)
+        answer = None
+        for _, admitted in offered.admitted:   # more than one after a gap: the newest is answered
+            if answer is not None:
+                self.superseded += 1
+            answer = self.answer(admitted)
+        return answer
+
+    def release_held_state(self) -> None:
+        """The plant's states stalled behind a held one: the gap before it was real (a state
+        lost or garbled), so answer it; in lockstep the plant waits for that answer."""
+        answer = None
+        for _, admitted in self.state_sequence.release_next():
+            answer = self.answer(admitted)
+        if answer is not None:
+            self.publish_command(*answer)
+
+    def answer(self, state):
+        """The core's answer to an admitted state: (stamp_ns, F, vr), or None."""
+        stamp_ns, x1, x2, v1, v2 = state
         command, event = self.core.respond(stamp_ns, x1, v1, x2, v2)
         if event is not None:
             if event == OUT_OF_ORDER:

@@ -28,6 +28,7 @@ from skyhook_common.node_support import (
     run_node,
 )
 from skyhook_common.ros import DirectReader, ServiceResponder, decode_joint_state, ignore, rig_qos, topic_wire
+from skyhook_common.sequence import OUT_OF_SEQUENCE, GridSequence
 from skyhook_common.stamps import set_stamp
 from skyhook_common.topics import CLOCK, DAMPER_COMMAND, PLANT_SIGNALS, PLANT_STATE, ROAD_PROFILE
 from skyhook_common.vehicle import vehicle_from
@@ -71,6 +72,7 @@ class PlantNode(Node):
 
         self._core = PlantCore(vehicle, config, initial)
         self._road = RoadSampleBuffer()
+        self._road_sequence = GridSequence()     # the road's grid, from its first two samples
         self._rejects = RejectCounter()
         self._needs_command = config.damper_mode != 'passive'
         qos = rig_qos()
@@ -142,15 +144,19 @@ class PlantNode(Node):
         take = self._road_reader.take
         sub = self._road_sub
         wire = self._road_wire
+        sequence = self._road_sequence
         while (raw := take(sub)) is not None:
             sample, problem = decode_joint_state(wire, raw)
-            if problem is None:
-                try:
-                    road.append(*sample)
-                    continue
-                except ValueError:
-                    problem = 'stamp_not_increasing'
-            self.reject(ROAD_PROFILE, problem, sample[0])
+            if problem is not None:
+                self.reject(ROAD_PROFILE, problem, sample[0])
+                continue
+            offered = sequence.offer(sample[0], sample[1:])
+            for stamp_ns, (x_m, v_mps) in offered.admitted:
+                road.append(stamp_ns, x_m, v_mps)
+            for stamp_ns, _, reason in offered.rejected:
+                self.reject(ROAD_PROFILE, reason, stamp_ns)
+            if offered.repeated:
+                self.reject(ROAD_PROFILE, 'stamp_not_increasing', sample[0])
 
     def take_command(self):
         while (raw := self._command_reader.take(self._command_sub)) is not None:
@@ -242,6 +248,8 @@ class PlantNode(Node):
 
     def _finish(self, status: int, wall_s: float) -> None:
         core, loop = self._core, self._loop
+        for stamp_ns, _ in self._road_sequence.drop_held():     # stamped where the road never came
+            self.reject(ROAD_PROFILE, OUT_OF_SEQUENCE, stamp_ns)
         sim_s = core.time_ns * 1e-9
         summary = {'status': status, 'end_reason': loop.end_reason, 'steps': core.step_index, 'sim_time_s': sim_s,
                    'wall_time_s': wall_s, 'steps_per_s': core.step_index / wall_s if wall_s > 0 else 0.0,
