@@ -174,13 +174,15 @@ def test_realtime_mode_through_the_launcher_runs_the_loop_at_the_wall_clock(tmp_
 
 def test_a_bad_parameter_fails_the_launch_with_the_nodes_message(tmp_path):
     result = launch(tmp_path, '--freqs-hz', '2.0', '--dwell-s', '2', '-p', 'plant:substeps=0')
-    assert result.returncode == 1
+    assert result.returncode == 2, result.stderr[-3000:]
+    assert "plant_node: parameter 'substeps'" in result.stderr      # the reason on the terminal
     assert "parameter 'substeps'" in (tmp_path / 'logs' / 'plant.log').read_text()
 
 
 def test_a_bad_analysis_parameter_fails_the_launch_with_its_message(tmp_path):
     result = launch(tmp_path, '--freqs-hz', '2.0', '--dwell-s', '2', '-p', 'analysis:window_s=-1')
-    assert result.returncode == 1
+    assert result.returncode == 2, result.stderr[-3000:]
+    assert "analysis_node: parameter 'window_s'" in result.stderr
     assert "parameter 'window_s'" in (tmp_path / 'logs' / 'analysis.log').read_text()
 
 

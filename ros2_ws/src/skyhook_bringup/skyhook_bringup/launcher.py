@@ -15,6 +15,7 @@ import json
 import math
 import os
 import shutil
+import signal
 import sys
 import time
 from pathlib import Path
@@ -39,6 +40,45 @@ from skyhook_common.delay_models import MODEL_NAMES
 
 READY_TIMEOUT_S = 60.0
 REPORT_TIMEOUT_S = 600.0   # the analysis node's report includes the offline numerics
+EXIT_STOPPED = 130         # stopped by the user (Ctrl-C, SIGTERM, SIGHUP), as a shell reports SIGINT
+
+
+class StopRequests:
+    """SIGINT, SIGTERM and SIGHUP, counted instead of raised where they happen to land.
+
+    The first stops the rig in order (the analysis may finish its report, the recorder
+    its bag); a second stops it in a hurry; a third kills what is left. Every child is
+    gone before the launcher exits, whatever the count.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+    def __init__(self, stream=sys.stderr):
+        self.count = 0
+        self._stream = stream
+        self._previous = {sig: signal.signal(sig, self._handle) for sig in self.SIGNALS}
+
+    def _handle(self, signum, _frame) -> None:
+        self.count += 1
+        name = signal.Signals(signum).name
+        message = {1: f'stopping the rig ({name})', 2: f'{name} again: stopping in a hurry'}.get(
+            self.count, f'{name} again: killing what is left')
+        print(f'\n{message}', file=self._stream, flush=True)
+
+    def urgency(self) -> int:
+        """0 for an ordinary stop, 1 in a hurry, 2 or more: kill."""
+        return max(0, self.count - 1)
+
+    def __bool__(self) -> bool:
+        return self.count > 0
+
+    def restore(self) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+
+class NodeRefused(LaunchError):
+    """A node refused its configuration at start-up (its exit 2): the launch's own exit 2."""
 
 
 class Progress:
@@ -138,19 +178,22 @@ def _parse_override(text: str):
 
 
 def main(argv=None) -> int:
-    args = parse_args(sys.argv[1:] if argv is None else argv)
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    stops = StopRequests()
     try:
+        args = parse_args(sys.argv[1:] if argv is None else argv)
+        os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         if 'ROS_DOMAIN_ID' not in os.environ:     # a domain of its own, held for the run
             domain_id, _lock = claim_domain_id(LAUNCHER_DOMAIN_IDS)
             os.environ['ROS_DOMAIN_ID'] = str(domain_id)
-        return run(args)
+        return run(args, stops)
     except (LaunchError, NodeProcessError) as err:
         print(f'error: {err}', file=sys.stderr)
         return 2
+    finally:
+        stops.restore()
 
 
-def run(args) -> int:
+def run(args, stops: StopRequests) -> int:
     config = args.config or default_config_path()
     overrides: dict = {}
     if args.mode:
@@ -194,51 +237,58 @@ def run(args) -> int:
     processes = []
     failed = []
     recorder_lost = False
-    stopped_by_user = False
+    refused = None
     try:
         for spec in specs:
             if spec is ROAD and record:
-                _wait_for_file(ready_file, processes)
+                _wait_for_file(ready_file, processes, stops)
+            if stops:
+                break
             env = OBSERVER_TRANSPORT_ENV[args.observer_transport] if spec in OBSERVERS else {}
             processes.append(NodeProcess(spec.package, spec.executable, out / 'logs' / f'{spec.name}.log',
                                          params_files=[run_params], node_name=spec.name,
                                          env={**os.environ, **env} if env else None))
         progress = Progress(duration_s)
         deadline = time.monotonic() + args.timeout_s
-        plant = processes[specs.index(PLANT)]
-        analysis = processes[specs.index(ANALYSIS)]
-        while plant.returncode is None:
+        plant = processes[specs.index(PLANT)] if not stops else None
+        analysis = processes[specs.index(ANALYSIS)] if not stops else None
+        while not stops and plant.returncode is None:
             if time.monotonic() > deadline:
                 raise LaunchError(f'rig still running after --timeout-s {args.timeout_s} s')
             recorder_lost = _check_processes(processes, recorder_lost)
             progress.update(clock.sim_time_s)
             time.sleep(0.1)
-        progress.update(clock.sim_time_s, force=True)
-        progress.close()
-        if plant.returncode != 0:
-            raise LaunchError(f'plant exited with code {plant.returncode}; see {plant.log_path}')
-        # The analysis node finishes by itself once the plant has gone: last dwell, report.
-        print('analysis: measuring the last dwell and writing the report', file=sys.stderr)
-        report_deadline = time.monotonic() + REPORT_TIMEOUT_S
-        while analysis.returncode is None and time.monotonic() < report_deadline:
-            recorder_lost = _check_processes(processes, recorder_lost)
-            time.sleep(0.1)
-    except KeyboardInterrupt:
-        stopped_by_user = True
-        print('\nstopping the rig (Ctrl-C)', file=sys.stderr)
+        if not stops:
+            progress.update(clock.sim_time_s, force=True)
+            progress.close()
+            if plant.returncode != 0:
+                _check_processes([plant], recorder_lost)
+            # The analysis node finishes by itself once the plant has gone: last dwell, report.
+            print('analysis: measuring the last dwell and writing the report', file=sys.stderr)
+            report_deadline = time.monotonic() + REPORT_TIMEOUT_S
+            while not stops and analysis.returncode is None and time.monotonic() < report_deadline:
+                recorder_lost = _check_processes(processes, recorder_lost)
+                time.sleep(0.1)
+    except NodeRefused as err:
+        refused = err
+        print(f'\nerror: {err}', file=sys.stderr)
     except LaunchError as err:
         print(f'\nerror: {err}', file=sys.stderr)
     finally:
         for proc in reversed(processes):
-            code = proc.stop(grace_s=REPORT_TIMEOUT_S if proc.name == ANALYSIS.name else 5.0)
-            if code != 0:
+            code = proc.stop(grace_s=REPORT_TIMEOUT_S if proc.name == ANALYSIS.name else 5.0, urgency=stops.urgency)
+            if code != 0 and not (stops and code in (-signal.SIGKILL, -signal.SIGINT)):
                 failed.append((proc.name, code, proc.log_path))
         clock.close()
+        if record:
+            _finish_bag(Path(params['recorder']['output']), processes, started=refused is None and not stops)
     print('\nnode                           exit  log', file=sys.stderr)
     for proc in processes:
         print(f'{proc.name:30s} {proc.returncode:4d}  {proc.log_path}', file=sys.stderr)
-    if failed or stopped_by_user:
-        return 1 if failed else 130
+    if refused is not None:
+        return 2
+    if failed or stops:
+        return 1 if failed else EXIT_STOPPED
     report = out / 'report.md'
     if not report.exists():
         print(f'error: the analysis node wrote no report; see {analysis.log_path}', file=sys.stderr)
@@ -251,10 +301,19 @@ def run(args) -> int:
 
 
 def _check_processes(processes, recorder_lost: bool) -> bool:
-    """Raise if a node other than the recorder failed; warn once if the recorder did."""
+    """Raise if a node other than the recorder failed; warn once if the recorder did.
+
+    Raises:
+        NodeRefused: a node refused its configuration (exit 2); its own line is the message.
+        LaunchError: a node failed otherwise.
+    """
     for proc in processes:
         if proc.returncode in (None, 0):
             continue
+        if proc.returncode == 2:
+            reason = next((line for line in reversed(proc.log_text().splitlines()) if line.startswith('error: ')),
+                          'error: refused its configuration')
+            raise NodeRefused(f'{proc.name}: {reason[len("error: "):]} (log: {proc.log_path})')
         if proc.name != f'{RECORDER.package}/{RECORDER.executable}':
             raise LaunchError(f'{proc.name} exited with code {proc.returncode}; see {proc.log_path}')
         if not recorder_lost:
@@ -294,16 +353,45 @@ def print_summary(analysis_json: Path, stream=sys.stderr) -> None:
           f'of static; realized delay {document["delay"]["realized_s"]} s', file=stream)
 
 
-def _wait_for_file(path: Path, processes) -> None:
-    """Wait for the recorder's ready file; fail if a started node died meanwhile."""
+def _wait_for_file(path: Path, processes, stops) -> None:
+    """Wait for the recorder's ready file (or a stop request); fail if a started node died meanwhile."""
     deadline = time.monotonic() + READY_TIMEOUT_S
-    while not path.exists():
+    while not path.exists() and not stops:
         for proc in processes:
             if proc.returncode not in (None, 0):
+                _check_processes([proc], False)
                 raise LaunchError(f'{proc.name} exited with code {proc.returncode}; see {proc.log_path}')
         if time.monotonic() > deadline:
             raise LaunchError(f'the recorder did not get ready within {READY_TIMEOUT_S:g} s ({path})')
         time.sleep(0.05)
+
+
+def _finish_bag(bag: Path, processes, started: bool) -> None:
+    """After the rig has stopped: a bag the recorder could not finish is rebuilt on the spot;
+    a run that never started (a node refused its configuration) leaves no bag behind."""
+    from skyhook_recording import BagError, rebuild_bag
+    if not bag.exists():
+        return
+    if not started and (not any(bag.glob('*.mcap')) or _no_messages(bag)):
+        shutil.rmtree(bag)
+        print(f'bag: none (the run never started; removed {bag})', file=sys.stderr)
+        return
+    if not (bag / 'metadata.yaml').exists() and any(bag.glob('*.mcap')):
+        try:
+            result = rebuild_bag(bag)
+        except BagError as err:
+            print(f'warning: the recorder left {bag} unfinished and it cannot be rebuilt: {err}', file=sys.stderr)
+            return
+        print(f'bag: the recorder left it unfinished; rebuilt: {result.message}', file=sys.stderr)
+
+
+def _no_messages(bag: Path) -> bool:
+    from skyhook_recording import BagError, BagReader
+    try:
+        with BagReader(bag) as reader:
+            return all(topic.message_count == 0 for topic in reader.topics.values())
+    except BagError:
+        return False
 
 
 if __name__ == '__main__':

@@ -18,6 +18,10 @@ from pathlib import Path
 
 from ament_index_python.packages import PackageNotFoundError, get_package_prefix
 
+STARTUP_GRACE_S = 15.0   # longest wait for a node to finish importing before it is signalled
+HURRIED_GRACE_S = 2.0    # each grace period of a stop in a hurry
+POLL_S = 0.02
+
 
 class NodeProcessError(RuntimeError):
     """A node executable cannot be found or started."""
@@ -148,14 +152,39 @@ class NodeProcess:
         if self.process.poll() is None:
             self.process.send_signal(sig)
 
-    def stop(self, grace_s: float = 5.0) -> int:
-        """SIGINT, then SIGTERM, then SIGKILL; returns the exit code."""
+    def handles_stop_signals(self) -> bool:
+        """True once the node catches (or, tearing down, ignores) SIGTERM itself: past its
+        imports, where a SIGINT would end it in a KeyboardInterrupt traceback. True where
+        /proc cannot tell."""
+        try:
+            status = Path(f'/proc/{self.process.pid}/status').read_text()
+        except OSError:
+            return True
+        masks = [int(line.split()[1], 16) for line in status.splitlines() if line.startswith(('SigCgt:', 'SigIgn:'))]
+        return not masks or any(mask >> (signal.SIGTERM - 1) & 1 for mask in masks)
+
+    def stop(self, grace_s: float = 5.0, urgency=lambda: 0) -> int:
+        """SIGINT, then SIGTERM, then SIGKILL, each after grace_s; returns the exit code.
+
+        A node still importing gets up to STARTUP_GRACE_S to reach its own signal handling
+        first. `urgency()` is polled meanwhile: 1 cuts each grace to HURRIED_GRACE_S (a
+        second Ctrl-C), 2 or more kills at once (a third); the process is gone either way.
+        """
+        deadline = time.monotonic() + STARTUP_GRACE_S
+        while self.process.poll() is None and not self.handles_stop_signals() and urgency() < 2 \
+                and time.monotonic() < deadline:
+            time.sleep(POLL_S)
         for sig in (signal.SIGINT, signal.SIGTERM):
-            if self.process.poll() is not None:
+            if self.process.poll() is not None or urgency() >= 2:
                 break
             self.send(sig)
-            if self.wait(grace_s) is not None:
-                break
+            deadline = time.monotonic() + grace_s
+            while self.process.poll() is None and urgency() < 2:
+                if urgency() >= 1:
+                    deadline = min(deadline, time.monotonic() + HURRIED_GRACE_S)
+                if time.monotonic() >= deadline:
+                    break
+                time.sleep(POLL_S)
         if self.process.poll() is None:
             self.process.kill()
             self.process.wait()

@@ -1,0 +1,117 @@
+"""The launcher under Ctrl-C (once, twice, during start-up), SIGTERM, SIGHUP and a node's refusal.
+
+Whatever arrives, every node the launcher started is gone when it exits, the bag is
+finished (or rebuilt on the spot), no node's log holds a traceback, and the exit code
+says what happened: 130 stopped by the user, 2 a configuration refused.
+"""
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from skyhook_recording import BagReader
+
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
+
+
+class Launcher:
+    """The project's launcher as a process, its terminal output in a file."""
+
+    def __init__(self, out: Path, *args: str):
+        self.out = out
+        self.stderr_path = out.parent / f'{out.name}.stderr'
+        self._stderr = open(self.stderr_path, 'w')
+        self.process = subprocess.Popen([sys.executable, '-m', 'skyhook_bringup.launcher', '--out', str(out), *args],
+                                        stdout=subprocess.DEVNULL, stderr=self._stderr, text=True)
+
+    @property
+    def stderr(self) -> str:
+        return self.stderr_path.read_text()
+
+    def wait_for(self, condition, timeout_s: float, what: str) -> None:
+        deadline = time.monotonic() + timeout_s
+        while not condition():
+            assert self.process.poll() is None, f'the launcher ended before {what}:\n{self.stderr[-3000:]}'
+            assert time.monotonic() < deadline, f'{what} did not happen within {timeout_s} s:\n{self.stderr[-3000:]}'
+            time.sleep(0.05)
+
+    def wait_for_output(self, text: str, timeout_s: float = 30.0) -> None:
+        self.wait_for(lambda: text in self.stderr, timeout_s, f'"{text}" on the terminal')
+
+    def stepping(self) -> bool:
+        return sum(f.stat().st_size for f in (self.out / 'bag').glob('*.mcap')) > 200_000
+
+    def finish(self, timeout_s: float = 120.0) -> int:
+        try:
+            return self.process.wait(timeout=timeout_s)
+        finally:
+            if self.process.poll() is None:
+                self.process.kill()
+            self._stderr.close()
+
+    def nodes_left(self) -> list[str]:
+        listed = subprocess.run(['pgrep', '-af', f'--ros-args .*{self.out}/params.yaml'], capture_output=True,
+                                text=True).stdout
+        return [line for line in listed.splitlines() if line.strip()]
+
+    def tracebacks(self) -> dict:
+        return {log.name: log.read_text()[-2000:] for log in (self.out / 'logs').glob('*.log')
+                if 'Traceback' in log.read_text()}
+
+
+RUN = ('--freqs-hz', '2.0', '6.0', '--dwell-s', '20')
+
+
+@pytest.mark.parametrize('signals', [(signal.SIGINT,), (signal.SIGINT, signal.SIGINT), (signal.SIGTERM,),
+                                     (signal.SIGHUP,)], ids=['ctrl-c', 'ctrl-c-twice', 'sigterm', 'sighup'])
+def test_a_stop_mid_run_leaves_no_node_and_a_finished_bag(tmp_path, signals):
+    launcher = Launcher(tmp_path / 'run', *RUN)
+    launcher.wait_for(launcher.stepping, 120.0, 'the rig stepping')
+    for sig, answer in zip(signals, ('stopping the rig', 'stopping in a hurry')):
+        launcher.process.send_signal(sig)
+        launcher.wait_for_output(answer)
+    code = launcher.finish()
+    assert code == 130, launcher.stderr[-3000:]
+    assert launcher.nodes_left() == []
+    assert launcher.tracebacks() == {}
+    assert (tmp_path / 'run' / 'bag' / 'metadata.yaml').exists(), launcher.stderr[-3000:]
+    with BagReader(tmp_path / 'run' / 'bag') as reader:
+        assert reader.topics['/plant/state'].message_count > 100
+
+
+def test_ctrl_c_three_times_kills_what_is_left_and_rebuilds_the_bag(tmp_path):
+    launcher = Launcher(tmp_path / 'run', *RUN)
+    launcher.wait_for(launcher.stepping, 120.0, 'the rig stepping')
+    # one at a time, as a user presses them: signals sent together arrive as one
+    for answer in ('stopping the rig', 'stopping in a hurry', 'killing what is left'):
+        launcher.process.send_signal(signal.SIGINT)
+        launcher.wait_for_output(answer)
+    assert launcher.finish() == 130, launcher.stderr[-3000:]
+    assert launcher.nodes_left() == []
+    assert 'killing what is left' in launcher.stderr
+    with BagReader(tmp_path / 'run' / 'bag') as reader:      # finished, or rebuilt by the launcher
+        assert reader.topics['/plant/state'].message_count > 100
+
+
+def test_ctrl_c_during_start_up_exits_130_without_tracebacks(tmp_path):
+    launcher = Launcher(tmp_path / 'run', *RUN)
+    launcher.wait_for(lambda: 'skyhook rig:' in launcher.stderr and (tmp_path / 'run' / 'logs').exists(), 120.0,
+                      'the launch')
+    launcher.process.send_signal(signal.SIGINT)                # nodes are still importing
+    assert launcher.finish() == 130, launcher.stderr[-3000:]
+    assert launcher.nodes_left() == []
+    assert launcher.tracebacks() == {}
+    assert 'Traceback' not in launcher.stderr
+
+
+def test_a_node_refusing_its_configuration_is_the_launchs_exit_2_with_its_reason(tmp_path):
+    launcher = Launcher(tmp_path / 'run', *RUN, '-p', "controller:tau_s='ten ms'")
+    assert launcher.finish() == 2, launcher.stderr[-3000:]
+    assert "controller_node: parameter 'tau_s'" in launcher.stderr, launcher.stderr[-3000:]
+    assert launcher.nodes_left() == []
+    assert launcher.tracebacks() == {}
+    assert not (tmp_path / 'run' / 'bag').exists(), 'a run that never started leaves no bag'
