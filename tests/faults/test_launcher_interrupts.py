@@ -5,6 +5,7 @@ finished (or rebuilt on the spot), no node's log holds a traceback, and the exit
 says what happened: 130 stopped by the user, 2 a configuration refused.
 """
 
+import json
 import signal
 import subprocess
 import sys
@@ -115,3 +116,25 @@ def test_a_node_refusing_its_configuration_is_the_launchs_exit_2_with_its_reason
     assert launcher.nodes_left() == []
     assert launcher.tracebacks() == {}
     assert not (tmp_path / 'run' / 'bag').exists(), 'a run that never started leaves no bag'
+
+
+def test_a_plant_killed_mid_dwell_gives_a_report_that_says_the_run_ended_early(tmp_path):
+    """2, 6 and 9 Hz planned; the plant is killed once the 2 Hz dwell is measured, inside the 6 Hz one."""
+    out = tmp_path / 'run'
+    launcher = Launcher(out, '--freqs-hz', '2.0', '6.0', '9.0', '--dwell-s', '20')
+    analysis_log = out / 'logs' / 'analysis.log'
+    launcher.wait_for(lambda: analysis_log.exists() and '2.0000 Hz: |x2|/b' in analysis_log.read_text(), 180.0,
+                      'the first dwell measured')
+    listed = subprocess.run(['pgrep', '-f', f'plant_node --ros-args .*{out}/params.yaml'], capture_output=True,
+                            text=True).stdout.split()
+    assert listed, 'no plant process'
+    subprocess.run(['kill', '-KILL', listed[0]], check=True)
+    assert launcher.finish(300.0) == 1, launcher.stderr[-3000:]
+    assert launcher.nodes_left() == []
+    report = (out / 'report.md').read_text()
+    assert '**Warning:** the run ended early' in report.split('| f (Hz) |')[0], report[:2000]
+    document = json.loads((out / 'analysis.json').read_text())
+    assert document['run']['ended_early'] and document['run']['not_run_hz'] == [9.0]
+    cut = [d for d in document['dwells'] if d['cut_short']]
+    assert all(not d['steady'] for d in cut) and all(abs(d['freq_hz'] - 6.0) < 1e-3 for d in cut)
+    assert 'warning: the run ended early' in launcher.stderr

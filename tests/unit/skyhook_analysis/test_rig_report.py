@@ -87,3 +87,42 @@ def test_a_reference_that_cannot_run_costs_the_report_only_a_note(measured, tmp_
     assert '## Control-rate study' not in text and not (tmp_path / 'control_rate.png').exists()
     rows = json.loads((tmp_path / 'analysis.json').read_text())['dwells']
     assert all(math.isnan(r['replica_peak_ratio']) and math.isfinite(r['offline_harmonic_ratio']) for r in rows)
+
+
+def test_a_run_cut_short_says_so_marks_its_last_dwell_and_lists_those_never_run(tmp_path):
+    """Planned: 1.25, 11 and 14 Hz, 12 s each; the plant's states stop at 18 s (killed)."""
+    from skyhook_analysis.numerics.replica import setup_from_parameters
+    from skyhook_analysis.report.run_extent import run_extent
+    road = {**ROAD, 'stepped_sine.freqs_hz': [1.25, 11.0, 14.0]}
+    plant = {**PLANT, 'duration_s': 36.0}
+    config = RigConfiguration({'plant': plant, 'controller': CONTROLLER, 'road': road})
+    profile = profile_from_parameters(road)
+    sim = setup_from_parameters({**plant, **CONTROLLER}).simulate(profile, 18.0)
+    x, v = profile.sample(sim.t_s)
+    analyzer = LiveAnalyzer(AnalysisSettings(spectrum_window_s=6.0), QuarterCarParams().static_tyre_load_n)
+    analyzer.add_road(np.column_stack([sim.t_s, x, v]))
+    s = sim.states
+    analyzer.add_state(np.column_stack([sim.t_s, s[:, 0], s[:, 2], s[:, 1], s[:, 3]]))
+    dwells = analyzer.finish()
+    assert [round(d.freq_hz, 3) for d in dwells] == [1.25, 11.0]
+    predictions = Predictions(config)
+    extent = run_extent(config.parameters, float(sim.t_s[-1]), 'analysis: no plant on /plant/state for 2.0 s')
+    text = write_report(tmp_path, config, [(d, predictions.at(d.freq_hz)) for d in dwells], analyzer.ride_summary(),
+                        DelayMeter(), AnalysisSettings(), offline_reference=False, extent=extent).read_text()
+    document = json.loads((tmp_path / 'analysis.json').read_text())
+    assert document['warnings'][0] == ('the run ended early: the plant\'s last state is at 18.000 s of the 36.000 s '
+                                       'planned (analysis: no plant on /plant/state for 2.0 s)')
+    assert text.index('the run ended early') < text.index('| f (Hz) |'), 'said at the top'
+    first, last = document['dwells']
+    assert not first['cut_short'] and last['cut_short'] and not last['steady']
+    assert [line for line in text.splitlines() if line.startswith('| 11.0000 |')][0].split(' | ')[3].startswith('cut')
+    assert document['run']['not_run_hz'] == [14.0] and 'Never ran (the run ended at 18.000 s): 14 Hz.' in text
+
+
+def test_a_complete_run_has_no_extent_warning():
+    from skyhook_analysis.report.run_extent import run_extent
+    extent = run_extent({'plant': {**PLANT, 'duration_s': 24.0}, 'road': ROAD}, 24.0)
+    assert not extent.ended_early and extent.warnings() == [] and extent.not_run_hz == []
+    assert not extent.cut_short(11.0)
+    unknown = run_extent({'plant': PLANT}, 3.0)        # no road node, no duration: nothing to compare with
+    assert not unknown.ended_early and unknown.warnings() == []

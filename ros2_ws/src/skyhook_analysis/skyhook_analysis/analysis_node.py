@@ -38,6 +38,7 @@ from skyhook_analysis.report.rig_configuration import (
     dwell_comparison,
 )
 from skyhook_analysis.report.rig_report import write_report
+from skyhook_analysis.report.run_extent import RunExtent, run_extent
 from skyhook_common import topics
 from skyhook_common.messages import RejectCounter
 from skyhook_common.node_support import (
@@ -427,9 +428,15 @@ class AnalysisNode(Node):
                                   control_rate_divisors=self._control_rate_divisors,
                                   received=dict(self._received),
                                   repeated={t: n for t, n in self._repeated.items() if n}, rejected=self._rejects.total,
-                                  node_status=self.node_status)
+                                  node_status=self.node_status, extent=self._run_extent(end_reason))
             self.get_logger().info(f'report: {report}')
         return 0
+
+    def _run_extent(self, end_reason: str) -> RunExtent:
+        """The planned run against the states that came (a run cut short is reported as such)."""
+        last_ns = self._sequences[topics.PLANT_STATE].last_ns
+        reason = end_reason or f'stopped by {self._stop.signal_name}'
+        return run_extent(self._config.parameters, (last_ns or 0) * 1e-9, f'analysis: {reason}')
 
     def destroy_node(self):
         self._solver.shutdown(wait=False, cancel_futures=True)

@@ -233,6 +233,7 @@ def run(args, stops: StopRequests) -> int:
     run_params = plan.write(out / 'params.yaml')
     print(f'skyhook rig: {config} -> {out}  (ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]}, '
           f'{duration_s:.1f} s of road)', file=sys.stderr)
+    launched_at = time.time()
     clock = ClockWatch()
     processes = []
     failed = []
@@ -287,16 +288,18 @@ def run(args, stops: StopRequests) -> int:
         print(f'{proc.name:30s} {proc.returncode:4d}  {proc.log_path}', file=sys.stderr)
     if refused is not None:
         return 2
+    report = out / 'report.md'
+    written = report.exists() and report.stat().st_mtime >= launched_at   # this run's, not a previous one's
+    if written:
+        print_summary(out / 'analysis.json')     # also of a run that ended early: its warnings say so
+        print(f'\nreport: {report}', file=sys.stderr)
+        if record and (Path(params['recorder']['output']) / 'metadata.yaml').exists():
+            print(f'bag: {params["recorder"]["output"]}', file=sys.stderr)
     if failed or stops:
         return 1 if failed else EXIT_STOPPED
-    report = out / 'report.md'
-    if not report.exists():
+    if not written:
         print(f'error: the analysis node wrote no report; see {analysis.log_path}', file=sys.stderr)
         return 1
-    print_summary(out / 'analysis.json')
-    print(f'\nreport: {report}', file=sys.stderr)
-    if record:
-        print(f'bag: {params["recorder"]["output"]}', file=sys.stderr)
     return 0
 
 
@@ -342,7 +345,7 @@ def print_summary(analysis_json: Path, stream=sys.stderr) -> None:
         print(f'{r["freq_hz"]:9.4f} {r["peak_ratio"]:9.5f} {r["harmonic_ratio"]:9.5f} '
               f'{r["replica_harmonic_ratio"]:9.5f} {r["offline_harmonic_ratio"]:9.5f} {r["averaging_ratio"]:9.5f} '
               f'{pct(r["harmonic_vs_averaging"])} {pct(r.get("gap_transport_h1"))} {pct(r.get("gap_sampling_h1"))} '
-              f'{pct(r.get("gap_method_h1"))} {"yes" if r["steady"] else "no":>6}  '
+              f'{pct(r.get("gap_method_h1"))} {"cut" if r.get("cut_short") else "yes" if r["steady"] else "no":>6}  '
               f'{r.get("response_class") or "n/a"}', file=stream)
     for warning in document.get('warnings', []):
         print(f'warning: {warning}', file=stream)

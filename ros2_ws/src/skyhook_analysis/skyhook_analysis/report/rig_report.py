@@ -29,6 +29,7 @@ from skyhook_analysis.report.rig_configuration import (
     dwell_comparison,
     relative_difference,
 )
+from skyhook_analysis.report.run_extent import RunExtent
 from skyhook_common.errors import ParameterError
 from skyhook_plant.quarter_car import passive_transmissibility
 
@@ -119,7 +120,7 @@ def run_warnings(node_status: dict) -> list[str]:
 
 def write_report(out: Path, config: RigConfiguration, results, ride, delay, settings, offline_reference=True,
                  received=None, rejected: int = 0, node_status: dict | None = None, repeated=None,
-                 control_rate_divisors=()) -> Path:
+                 control_rate_divisors=(), extent: RunExtent | None = None) -> Path:
     """Write report.md, transmissibility.csv, the plots and analysis.json into `out`.
 
     Args:
@@ -134,6 +135,9 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
         repeated: messages per topic that came again unchanged (same stamp and values) and were skipped.
         node_status: the plant's and controller's last diagnostics {status name: {key: value}}.
         control_rate_divisors: the control-rate study's divisors of h (empty: no study).
+        extent: the planned run against the one that took place (a run cut short is
+            reported at the top, a dwell it ended inside is not steady, dwells never run
+            are listed).
     Returns:
         The report's path.
     """
@@ -143,6 +147,7 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
     freqs = [d.freq_hz for d, _ in results]
     b = float(np.median([d.road_amplitude_m for d, _ in results])) if results else 0.01
     notes = []
+    warnings = (extent.warnings() if extent else []) + run_warnings(node_status or {})
     dde = _reference('offline numerics (DDE)', offline_numerics, notes, config, freqs, b) if offline_reference else None
     replica = _reference('offline replica', offline_replica, notes, config, results) if offline_reference else None
     study = (_reference('control-rate study', offline_control_rates, notes, config, results, control_rate_divisors,
@@ -162,7 +167,10 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
             'peak_vs_offline': relative_difference(m.peak_ratio, dde_max),
             'harmonic_vs_offline': relative_difference(m.harmonic_ratio, dde_h1),
         } | {f'response_{k}' if k != 'class' else 'response_class': v for k, v in response.items()}
-        rows.append(row | gap_columns(row) | (study.columns(i) if study else {}))
+        cut_short = extent is not None and extent.cut_short(m.freq_hz)
+        if cut_short:
+            row['steady'] = False
+        rows.append(row | {'cut_short': cut_short} | gap_columns(row) | (study.columns(i) if study else {}))
     if rows:
         with open(out / 'transmissibility.csv', 'w', newline='', encoding='utf-8') as handle:
             writer = csv.DictWriter(handle, fieldnames=list(rows[0]) + ['delay_model'], restval='')
@@ -184,10 +192,12 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
                   'realized_s': delay.realized_delay_s, 'spread_s': delay.spread_s,
                   'matched_commands': len(delay.lags_ns)},
         'received': received or {}, 'repeated': repeated or {}, 'rejected': rejected, 'node_status': node_status or {},
-        'warnings': run_warnings(node_status or {})}, indent=1, default=_json_value), encoding='utf-8')
+        'run': ({'planned_s': extent.planned_s, 'ended_s': extent.ended_s, 'ended_early': extent.ended_early,
+                 'end_reason': extent.end_reason, 'not_run_hz': extent.not_run_hz} if extent else None),
+        'warnings': warnings}, indent=1, default=_json_value), encoding='utf-8')
 
     lines = ['# skyhook rig: live analysis', '', f'**{label}**', '']
-    lines += [f'**Warning:** {w}.' for w in run_warnings(node_status or {})] + ([''] if node_status else [])
+    lines += [f'**Warning:** {w}.' for w in warnings] + ([''] if warnings else [])
     lines += _configuration_lines(config, delay)
     lines += ['', '![transmissibility](transmissibility.png)', '',
               f'Transmissibility |x2| / b of each dwell the analysis found in the road signal, measured over its '
@@ -208,12 +218,15 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
                      f'{"stable" if r["averaging_stable"] else "UNSTABLE"} ({r["averaging_max_real_per_s"]:.3g})')
         lines.append(
             f'| {r["freq_hz"]:.4f} | {r["peak_ratio"]:.5f} | {r["harmonic_ratio"]:.5f} | '
-            f'{"yes" if r["steady"] else "no"} ({_pct(r["cycle_variation"], 2)}) | '
+            f'{"cut short" if r["cut_short"] else "yes" if r["steady"] else "no"} ({_pct(r["cycle_variation"], 2)}) | '
             f'{dwell.response.describe() if dwell.response else "n/a"} | {r["replica_peak_ratio"]:.5f} | '
             f'{r["offline_max_ratio"]:.5f} | {r["offline_harmonic_ratio"]:.5f} | {r["averaging_ratio"]:.5f} | '
             f'{stability} | {r["passive_exact_ratio"]:.5f} | {r["weighted_body_accel_rms_mps2"]:.4g} |')
     if not rows:
         lines.append('\nNo stationary harmonic dwell was found in the road signal.')
+    if extent is not None and extent.not_run_hz:
+        lines += ['', f'Never ran (the run ended at {extent.ended_s:.3f} s): '
+                      + ', '.join(f'{f:g}' for f in extent.not_run_hz) + ' Hz.']
     lines += [''] + notes if notes else []
     if any(not r['steady'] for r in rows):
         lines += ['', 'Not steady: the body\'s first-harmonic amplitude still changed by more than '
