@@ -138,3 +138,21 @@ def test_a_plant_killed_mid_dwell_gives_a_report_that_says_the_run_ended_early(t
     cut = [d for d in document['dwells'] if d['cut_short']]
     assert all(not d['steady'] for d in cut) and all(abs(d['freq_hz'] - 6.0) < 1e-3 for d in cut)
     assert 'warning: the run ended early' in launcher.stderr
+
+
+def test_with_controller_restarts_a_killed_controller_is_restarted_and_the_run_completes(tmp_path):
+    out = tmp_path / 'run'
+    launcher = Launcher(out, '--freqs-hz', '2.0', '6.0', '--dwell-s', '10', '--controller-restarts', '1')
+    launcher.wait_for(launcher.stepping, 120.0, 'the rig stepping')
+    listed = subprocess.run(['pgrep', '-f', f'controller_node --ros-args .*{out}/params.yaml'], capture_output=True,
+                            text=True).stdout.split()
+    assert listed, 'no controller process'
+    subprocess.run(['kill', '-KILL', listed[0]], check=True)
+    assert launcher.finish(300.0) == 0, launcher.stderr[-3000:]
+    assert 'restarting it (0 restart(s) left)' in launcher.stderr
+    assert 'control resumed' in (out / 'logs' / 'plant.log').read_text()
+    assert 'controller done' in (out / 'logs' / 'controller-2.log').read_text()
+    document = json.loads((out / 'analysis.json').read_text())
+    assert any('fail-safe damper' in w for w in document['warnings']), document['warnings']
+    assert not document['run']['ended_early'] and len(document['dwells']) == 2
+    assert launcher.nodes_left() == []

@@ -25,6 +25,7 @@ import yaml
 from skyhook_bringup.node_processes import LAUNCHER_DOMAIN_IDS, NodeProcess, NodeProcessError, claim_domain_id
 from skyhook_bringup.rig_plan import (
     ANALYSIS,
+    CONTROLLER,
     OBSERVER_TRANSPORT_ENV,
     OBSERVERS,
     PLANT,
@@ -163,6 +164,9 @@ def parse_args(argv):
                         help='DDS transport of the recorder and the analysis: default (Fast DDS: shared memory '
                              'on this host) or udp (UDPv4 loopback; faster for the loop on the 2-core test '
                              'machine, see docs/benchmarks.md)')
+    parser.add_argument('--controller-restarts', type=int, default=0, metavar='N',
+                        help='restart a controller that dies during the run, up to N times (HIL: the plant '
+                             'damps on its fail-safe meanwhile); default 0: a dead node ends the run')
     parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE:NAME=VALUE',
                         help='override one parameter, e.g. -p plant:passive_zeta=0.3 (repeatable)')
     return parser.parse_args(argv)
@@ -195,6 +199,8 @@ def main(argv=None) -> int:
 
 def run(args, stops: StopRequests) -> int:
     config = args.config or default_config_path()
+    if args.controller_restarts < 0:
+        raise LaunchError(f'--controller-restarts must be >= 0, got {args.controller_restarts}')
     overrides: dict = {}
     if args.mode:
         overrides.setdefault('plant', {})['mode'] = args.mode
@@ -253,9 +259,12 @@ def run(args, stops: StopRequests) -> int:
         deadline = time.monotonic() + args.timeout_s
         plant = processes[specs.index(PLANT)] if not stops else None
         analysis = processes[specs.index(ANALYSIS)] if not stops else None
+        restarts_left = args.controller_restarts
         while not stops and plant.returncode is None:
             if time.monotonic() > deadline:
                 raise LaunchError(f'rig still running after --timeout-s {args.timeout_s} s')
+            if restarts_left and CONTROLLER in specs:
+                restarts_left -= _respawn_controller(processes, specs, out, run_params, restarts_left)
             recorder_lost = _check_processes(processes, recorder_lost)
             progress.update(clock.sim_time_s)
             time.sleep(0.1)
@@ -301,6 +310,20 @@ def run(args, stops: StopRequests) -> int:
         print(f'error: the analysis node wrote no report; see {analysis.log_path}', file=sys.stderr)
         return 1
     return 0
+
+
+def _respawn_controller(processes, specs, out: Path, run_params: Path, restarts_left: int) -> int:
+    """Start the controller again if it died (--controller-restarts); 1 if it was restarted."""
+    index = specs.index(CONTROLLER)
+    dead = processes[index]
+    if dead.returncode is None:
+        return 0
+    number = len(list((out / 'logs').glob('controller*.log'))) + 1
+    print(f'\nwarning: the controller exited with code {dead.returncode} (see {dead.log_path}); restarting it '
+          f'({restarts_left - 1} restart(s) left), the plant on its fail-safe damper meanwhile', file=sys.stderr)
+    processes[index] = NodeProcess(CONTROLLER.package, CONTROLLER.executable, out / 'logs' / f'controller-{number}.log',
+                                   params_files=[run_params], node_name=CONTROLLER.name)
+    return 1
 
 
 def _check_processes(processes, recorder_lost: bool) -> bool:
