@@ -126,3 +126,16 @@ def test_a_complete_run_has_no_extent_warning():
     assert not extent.cut_short(11.0)
     unknown = run_extent({'plant': PLANT}, 3.0)        # no road node, no duration: nothing to compare with
     assert not unknown.ended_early and unknown.warnings() == []
+
+
+def test_a_run_with_nothing_measured_says_so_and_still_writes_the_csv_header(tmp_path, recwarn):
+    """Ctrl-C before the first dwell: the report, an empty table with its header, a plot without a legend warning."""
+    ride = LiveAnalyzer(AnalysisSettings(), QuarterCarParams().static_tyre_load_n).ride_summary()
+    text = write_report(tmp_path, RigConfiguration({}, 'none'), [], ride, DelayMeter(), AnalysisSettings(),
+                        offline_reference=False).read_text()
+    assert 'No stationary harmonic dwell was found' in text
+    with open(tmp_path / 'transmissibility.csv', newline='') as handle:
+        reader = csv.DictReader(handle)
+        assert list(reader) == [] and 'harmonic_ratio' in reader.fieldnames
+    assert not [w for w in recwarn.list if 'No artists with labels' in str(w.message)]
+    assert (tmp_path / 'transmissibility.png').stat().st_size > 5_000

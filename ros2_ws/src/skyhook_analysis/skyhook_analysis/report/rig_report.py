@@ -31,6 +31,7 @@ from skyhook_analysis.report.rig_configuration import (
 )
 from skyhook_analysis.report.run_extent import RunExtent
 from skyhook_common.errors import ParameterError
+from skyhook_common.topics import TRANSMISSIBILITY_FIELDS
 from skyhook_plant.quarter_car import passive_transmissibility
 
 
@@ -99,6 +100,12 @@ def _reference(what: str, compute, notes: list, *args):
     except (ParameterError, ValueError) as err:
         notes.append(f'{what} not run: {err}')
         return None
+
+
+#: the CSV's columns when no dwell was measured (a measured dwell adds the gap and study columns)
+CSV_COLUMNS = [*TRANSMISSIBILITY_FIELDS, 'replica_peak_ratio', 'replica_harmonic_ratio', 'peak_vs_replica',
+               'harmonic_vs_replica', 'offline_max_ratio', 'offline_harmonic_ratio', 'peak_vs_offline',
+               'harmonic_vs_offline', 'response_class', 'cut_short']
 
 
 def run_warnings(node_status: dict) -> list[str]:
@@ -171,13 +178,14 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
         if cut_short:
             row['steady'] = False
         rows.append(row | {'cut_short': cut_short} | gap_columns(row) | (study.columns(i) if study else {}))
-    if rows:
-        with open(out / 'transmissibility.csv', 'w', newline='', encoding='utf-8') as handle:
-            writer = csv.DictWriter(handle, fieldnames=list(rows[0]) + ['delay_model'], restval='')
-            writer.writeheader()
-            for row in rows:
-                writer.writerow({k: (f'{v:.12g}' if isinstance(v, float) else v) for k, v in row.items()}
-                                | {'delay_model': label})
+    # The header also when nothing was measured: a script reading the CSV finds no rows, not no file.
+    with open(out / 'transmissibility.csv', 'w', newline='', encoding='utf-8') as handle:
+        writer = csv.DictWriter(handle, fieldnames=(list(rows[0]) if rows else CSV_COLUMNS) + ['delay_model'],
+                                restval='')
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: (f'{v:.12g}' if isinstance(v, float) else v) for k, v in row.items()}
+                            | {'delay_model': label})
     _plot(out / 'transmissibility.png', config, rows, label)
     if rows:
         _plot_gaps(out / 'gaps.png', config, rows, label)
@@ -380,7 +388,10 @@ def _plot(path: Path, config: RigConfiguration, rows, label: str) -> None:
     ax_t.set_ylabel('body transmissibility |x2| / b')
     ax_t.set_title(f'skyhook rig, live analysis: {label}\nh = {config.period_s:g} s', fontsize=10)
     ax_t.grid(True, which='both', alpha=0.3)
-    ax_t.legend(fontsize=8)
+    if ax_t.get_legend_handles_labels()[0]:
+        ax_t.legend(fontsize=8)
+    else:                                   # nothing measured and no configuration to draw
+        ax_t.text(0.5, 0.5, 'nothing measured', transform=ax_t.transAxes, ha='center', color='gray')
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
