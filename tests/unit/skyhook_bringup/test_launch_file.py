@@ -39,7 +39,7 @@ class LaunchConfiguration:
 def launch_file(monkeypatch, tmp_path):
     stand_ins = {
         'launch': {'LaunchDescription': Kept},
-        'launch.actions': {name: Kept for name in ('DeclareLaunchArgument', 'EmitEvent', 'OpaqueFunction',
+        'launch.actions': {name: Kept for name in ('DeclareLaunchArgument', 'EmitEvent', 'LogInfo', 'OpaqueFunction',
                                                    'RegisterEventHandler')},
         'launch.event_handlers': {'OnProcessExit': Kept, 'OnShutdown': Kept},
         'launch.events': {'Shutdown': Kept},
@@ -115,3 +115,21 @@ def test_an_unknown_parameter_in_the_config_is_refused_before_any_node(launch_fi
     config.write_text(CONFIG.read_text().replace('zeta_max: 0.15', 'zeta_mx: 0.3'))
     with pytest.raises(LaunchError, match=r"typo.yaml: /\*\*: unknown parameter 'zeta_mx' .*'zeta_max'"):
         _run(launch_file, config=str(config))
+
+
+def test_a_loop_node_that_fails_shuts_the_rig_down_and_says_which(launch_file):
+    """OnProcessExit on road, plant and controller: exit 0 changes nothing, any other code ends the launch."""
+    *declared, opaque = launch_file.generate_launch_description().args[0]
+    defaults = {a.args[0]: a.kwargs['default_value'] for a in declared}
+    actions = opaque.kwargs['function'](types.SimpleNamespace(launch_configurations=defaults))
+    handlers = {}
+    for action in actions:
+        if action.args and isinstance(action.args[0], Kept) and 'target_action' in action.args[0].kwargs:
+            target = action.args[0].kwargs['target_action']
+            handlers[target.kwargs['executable']] = action.args[0].kwargs['on_exit']
+    assert set(handlers) == {'road_node', 'plant_node', 'controller_node', 'analysis_node'}
+    on_exit = handlers['plant_node']
+    assert on_exit(types.SimpleNamespace(returncode=0), None) is None
+    log, shutdown = on_exit(types.SimpleNamespace(returncode=2), None)
+    assert log.kwargs['msg'] == 'error: plant exited with code 2: stopping the rig (see its output above)'
+    assert shutdown.kwargs['event'].kwargs['reason'].startswith('plant exited with code 2')

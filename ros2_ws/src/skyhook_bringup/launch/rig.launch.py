@@ -18,7 +18,7 @@ from pathlib import Path
 import yaml
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
+from launch.actions import DeclareLaunchArgument, EmitEvent, LogInfo, OpaqueFunction, RegisterEventHandler
 from launch.event_handlers import OnProcessExit, OnShutdown
 from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
@@ -59,6 +59,25 @@ ARGUMENTS = [
 #: default of 5 s before SIGTERM and 5 s more before SIGKILL would cut both short.
 OBSERVER_STOP_TIMEOUTS = {'analysis': {'sigterm_timeout': '300', 'sigkill_timeout': '10'},
                           'recorder': {'sigterm_timeout': '60', 'sigkill_timeout': '10'}}
+
+
+def _shut_down_on_failure(name: str):
+    """OnProcessExit handler: a loop node (road, plant, controller) that fails ends the rig.
+
+    Without it the others wait on: a plant that refuses its parameters left the road to
+    time out after 30 s and the analysis and the controller idling until Ctrl-C.
+    """
+    def on_exit(event, _context):
+        if event.returncode == 0:
+            return None
+        reason = f'{name} exited with code {event.returncode}: stopping the rig (see its output above)'
+        return [LogInfo(msg=f'error: {reason}'), EmitEvent(event=Shutdown(reason=reason))]
+    return on_exit
+
+
+def _watched(node, name: str) -> list:
+    """The node, and the handler that ends the rig if it fails."""
+    return [node, RegisterEventHandler(OnProcessExit(target_action=node, on_exit=_shut_down_on_failure(name)))]
 
 
 def _nodes(context):
@@ -116,14 +135,14 @@ def _nodes(context):
         analysis,
         RegisterEventHandler(OnProcessExit(target_action=analysis, on_exit=[
             EmitEvent(event=Shutdown(reason='the analysis has finished'))])),
-        Node(package=ROAD.package, executable=ROAD.executable, name=ROAD.name, output='screen',
-             parameters=[merged]),
-        Node(package=PLANT.package, executable=PLANT.executable, name=PLANT.name, output='screen',
-             parameters=[merged]),
+        *_watched(Node(package=ROAD.package, executable=ROAD.executable, name=ROAD.name, output='screen',
+                       parameters=[merged]), ROAD.name),
+        *_watched(Node(package=PLANT.package, executable=PLANT.executable, name=PLANT.name, output='screen',
+                       parameters=[merged]), PLANT.name),
     ]
     if plan.with_controller:
-        nodes.append(Node(package=CONTROLLER.package, executable=CONTROLLER.executable, name=CONTROLLER.name,
-                          output='screen', parameters=[merged]))
+        nodes += _watched(Node(package=CONTROLLER.package, executable=CONTROLLER.executable, name=CONTROLLER.name,
+                               output='screen', parameters=[merged]), CONTROLLER.name)
     return nodes
 
 
