@@ -141,3 +141,15 @@ def test_a_lost_first_answer_gets_the_state_re_sent_not_the_fail_safe(tmp_path):
     stamps = [stamp_to_ns(m.header.stamp) for m in states[resends:]]
     assert stamps == [k * 1_000_000 for k in range(501)]
     assert 'sent it again' in plant.log_text()
+
+
+def test_a_start_up_that_times_out_names_the_remapped_topics(tmp_path):
+    """-r /plant/state:=/rig7/state: the line says what the user must look for, not the default name."""
+    from skyhook_bringup.node_processes import NodeProcess
+    plant = NodeProcess('skyhook_plant', 'plant_node', tmp_path / 'plant.log',
+                        {'damper_mode': 'passive', 'startup_timeout_s': 1.0, 'min_state_subscribers': 1},
+                        remappings={'/plant/state': '/rig7/state', '/road/profile': '/rig7/road'})
+    assert plant.wait(60.0) == 3, plant.log_text()[-2000:]
+    error = [line for line in plant.log_text().splitlines() if 'start-up: still no' in line]
+    assert error and 'a publisher on /rig7/road' in error[0] and 'subscriber(s) of /rig7/state' in error[0], error
+    assert '/plant/state' not in error[0] and '/road/profile' not in error[0]

@@ -381,8 +381,8 @@ class AnalysisNode(Node):
             level, message = WARN, self._config_note
         if self._rejects.total:
             level, message = WARN, f'{self._rejects.total} input messages rejected'
-        if self._state_sub.get_publisher_count() > 1:
-            level, message = ERROR, f'{self._state_sub.get_publisher_count()} publishers on {topics.PLANT_STATE}'
+        if (states := self._state_sub.get_publisher_count()) > 1:
+            level, message = ERROR, f'{states} publishers on {self._state_sub.topic_name}'
         self._diagnostics.publish(level, message, self._status())
 
     # -- the loop -----------------------------------------------------------------------
@@ -401,7 +401,7 @@ class AnalysisNode(Node):
             if self._diagnostics.due():
                 self._publish_diagnostics()
             if not got and self._watch.gone(self._state_sub.get_publisher_count()):
-                end_reason = f'no plant on {topics.PLANT_STATE} for {self._watch.silent_for_s():.1f} s'
+                end_reason = f'no plant on {self._state_sub.topic_name} for {self._watch.silent_for_s():.1f} s'
                 break
             if got:
                 time.sleep(BATCH_PERIOD_S)

@@ -138,7 +138,7 @@ class ControllerNode(Node):
                 if self.diagnostics_pub.due():
                     self.publish_diagnostics()
                 if plant.gone(sub.get_publisher_count()):
-                    end_reason = f'no plant on {topics.PLANT_STATE} for {plant.silent_for_s():.1f} s'
+                    end_reason = f'no plant on {sub.topic_name} for {plant.silent_for_s():.1f} s'
                     break
                 wait(POLL_S)
                 continue
@@ -237,7 +237,7 @@ class ControllerNode(Node):
         """Count a rejected state (throttled log line); None: it gets no command."""
         if self.rejects.reject(topics.PLANT_STATE, reason, time.monotonic()):
             self.get_logger().warning(
-                f'rejected a {topics.PLANT_STATE} message ({reason}, stamp {stamp_ns} ns, content {detail}); '
+                f'rejected a {self.state_sub.topic_name} message ({reason}, stamp {stamp_ns} ns, content {detail}); '
                 f'{self.rejects.total} rejected so far')
         return None
 
@@ -264,7 +264,7 @@ class ControllerNode(Node):
             if self._stop or time.monotonic() > deadline:
                 self.get_logger().warning(
                     f'{matched} of min_command_subscribers = {self.min_command_subscribers} readers of '
-                    f'{topics.DAMPER_COMMAND} matched after command_match_timeout_s = '
+                    f'{self.command_pub.topic_name} matched after command_match_timeout_s = '
                     f'{self.command_match_timeout_s} s: sending anyway')
                 return
             time.sleep(0.005)

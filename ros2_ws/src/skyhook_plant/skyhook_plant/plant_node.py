@@ -236,10 +236,10 @@ class PlantNode(Node):
         if self._rejects.total or loop.counts['stale_commands'] or loop.counts['late_commands'] \
                 or self._road.spacing_changes:
             level, message = WARN, 'running; some input rejected or late'
-        if self._command_sub.get_publisher_count() > 1:
-            level, message = WARN, f'{self._command_sub.get_publisher_count()} publishers on {DAMPER_COMMAND}'
+        if (commands := self._command_sub.get_publisher_count()) > 1:
+            level, message = WARN, f'{commands} publishers on {self._command_sub.topic_name}'
         if self.count_publishers(CLOCK) > 1:
-            level, message = ERROR, f'another node publishes {CLOCK}: two sim clocks'
+            level, message = ERROR, f'another node publishes {self._clock_pub.topic_name}: two sim clocks'
         if loop.fallback:
             level, message = ERROR, 'no damper commands: fail-safe damping active'
         stamp = Clock().clock
@@ -276,15 +276,15 @@ class PlantNode(Node):
         while not self._stop:
             missing = []
             if self._road_sub.get_publisher_count() < 1:
-                missing.append(f'a publisher on {ROAD_PROFILE}')
+                missing.append(f'a publisher on {self._road_sub.topic_name}')
             if self._needs_command and self._command_sub.get_publisher_count() < 1:
-                missing.append(f'a controller publishing {DAMPER_COMMAND}')
+                missing.append(f'a controller publishing {self._command_sub.topic_name}')
             if self._state_pub.get_subscription_count() < self._min_state_subscribers:
-                missing.append(f'{self._min_state_subscribers} subscriber(s) of {PLANT_STATE}')
+                missing.append(f'{self._min_state_subscribers} subscriber(s) of {self._state_pub.topic_name}')
             if self._clock_pub.get_subscription_count() < self._min_clock_subscribers:
-                missing.append(f'{self._min_clock_subscribers} subscriber(s) of {CLOCK}')
+                missing.append(f'{self._min_clock_subscribers} subscriber(s) of {self._clock_pub.topic_name}')
             if self._publish_signals and self._signals_pub.get_subscription_count() < self._min_signals_subscribers:
-                missing.append(f'{self._min_signals_subscribers} subscriber(s) of {PLANT_SIGNALS}')
+                missing.append(f'{self._min_signals_subscribers} subscriber(s) of {self._signals_pub.topic_name}')
             if not missing:
                 return True
             self._service_responder.poll()

@@ -92,7 +92,7 @@ class RoadNode(Node):
             if self._stop:
                 return 0
             if time.monotonic() - started > self._startup_timeout_s:
-                self.get_logger().error(f'no subscriber on {ROAD_PROFILE} after startup_timeout_s = '
+                self.get_logger().error(f'no subscriber on {self._pub.topic_name} after startup_timeout_s = '
                                         f'{self._startup_timeout_s} s')
                 return EXIT_RUNTIME_FAILURE
             self._service_responder.poll()
@@ -113,7 +113,8 @@ class RoadNode(Node):
             if self.done_publishing and self._clock_ns >= end_ns:
                 break
             if clock.gone(self._clock_sub.get_publisher_count()):
-                self.get_logger().info(f'{CLOCK} stopped at {self._clock_ns * 1e-9:.6f} s: the plant has gone')
+                self.get_logger().info(f'{self._clock_sub.topic_name} stopped at {self._clock_ns * 1e-9:.6f} s: '
+                                       'the plant has gone')
                 break
             if self._diagnostics.due():
                 self._diagnostics.publish(OK, 'publishing', [
