@@ -222,3 +222,36 @@ def test_controller_with_sim_time_subscribes_to_clock_only_to_measure_state_age(
         assert controller_endpoints(ros_node.get_publishers_info_by_topic(topics.DIAGNOSTICS))
         assert len(clock_subscribers) == clock_subscriptions, proc.log_text()
         assert proc.stop() == 0, proc.log_text()
+
+
+@pytest.mark.parametrize('every', [True, False], ids=['answer_every_state', 'newest_wins'])
+def test_a_burst_of_states_gets_every_answer_in_order_only_when_asked(ros_node, tmp_path, every):
+    """1,000 states sent at once, as a bag player bursts: with answer_every_state each gets its
+    command (the HIL regression workflow, 0 mismatches against the law); by default the
+    newest wins and the rest are counted as superseded."""
+    vehicle = QuarterCarParams()
+    reference = ControllerCore(make_law('skyhook_on_off', vehicle), vehicle, DelayConfig(tau_s=0.01))
+    params = {'tau_s': 0.01, 'answer_every_state': every, 'diagnostics_period_s': 0.2}
+    states = [(k * H, (0.01 * math.sin(0.05 * k), 0.02 * math.cos(0.03 * k)),
+               (0.3 * math.cos(0.07 * k), 0.1 * math.sin(0.04 * k + 1))) for k in range(1000)]
+    with NodeProcess('skyhook_controller', 'controller_node', tmp_path / 'controller.log', params) as proc:
+        drv = StateDriver(ros_node)
+        drv.wait_connected()
+        for stamp, position, velocity in states:
+            drv.send(stamp, position, velocity)
+        diag = drv.diagnostics(until=lambda v: v['states_received'] == '1000', timeout_s=30.0)
+        commands = []
+        with contextlib.suppress(TimeoutError):
+            while len(commands) < int(diag['commands_sent']):
+                commands.append(drv.command(timeout_s=5.0))
+        assert proc.stop() == 0, proc.log_text()
+    expected = {stamp: reference.step(stamp, x[0], v[0], x[1], v[1]) for stamp, x, v in states}
+    got = [(stamp_to_ns(c.header.stamp), (c.effort[0], c.velocity[0])) for c in commands]
+    assert [s for s, _ in got] == sorted(s for s, _ in got), 'answers in order'
+    assert all(expected[stamp] == answer for stamp, answer in got), 'each answer is the law on its state'
+    if every:
+        assert len(got) == 1000 and diag['states_superseded'] == '0'
+    else:
+        assert int(diag['commands_sent']) + int(diag['states_superseded']) == 1000
+        assert int(diag['states_superseded']) > 0, 'a burst this size queues behind the newest state'
+    assert f'{1000 - len(got)} superseded' in proc.log_text().splitlines()[-1]

@@ -80,6 +80,7 @@ class ControllerNode(Node):
                                  initial_command=p['initial_command'], jitter_s=p['delay_jitter_s'],
                                  drop_probability=p['delay_drop_probability'], seed=p['delay_seed'])
         self.min_command_subscribers = p['min_command_subscribers']
+        self.answer_every_state = p['answer_every_state']
         self.command_match_timeout_s = p['command_match_timeout_s']
         self.first_command_of_run = True
         diagnostics_period_s = p['diagnostics_period_s']
@@ -144,6 +145,10 @@ class ControllerNode(Node):
                 continue
             plant.seen()
             answer = process(raw)
+            if self.answer_every_state:     # a bag played in bursts: every state gets its answer
+                if answer is not None:
+                    self.publish_command(*answer)
+                continue
             raw = take(sub)
             while raw is not None:          # realtime plant, controller behind: newest wins
                 newer = process(raw)
@@ -158,7 +163,8 @@ class ControllerNode(Node):
             self.reject(OUT_OF_SEQUENCE, stamp_ns, state)
         self.publish_diagnostics()
         self.get_logger().info(f'controller done ({end_reason or "stopped by " + stop.signal_name}): '
-                               f'{self.received} states, {self.sent} commands, {self.rejects.total} rejected')
+                               f'{self.received} states, {self.sent} commands, {self.superseded} superseded, '
+                               f'{self.rejects.total} rejected')
         return 0
 
     def process(self, raw: bytes):

@@ -39,6 +39,9 @@ CONTROLLER = ParameterSpec('controller', [
               'of a run (the plant, and the recorder and analysis when they run)', minimum=0),
     Parameter('command_match_timeout_s', 10.0, 'wall time to wait for min_command_subscribers before sending anyway',
               's', **POSITIVE),
+    Parameter('answer_every_state', False, 'answer every state received, in order (a bag played into the controller '
+              'in bursts: regression against the recorded commands); false: newest wins, states that queued '
+              'behind a newer one are run through the law and counted as superseded (a realtime plant)'),
     Parameter('diagnostics_period_s', 1.0, 'wall time between /diagnostics messages', 's', **POSITIVE),
     Parameter('measure_state_age', False, f'subscribe {CLOCK} and report the age of the answered states (realtime '
               'plant mode)'),
