@@ -21,13 +21,13 @@ ROAD = {'profile': 'stepped_sine', 'stepped_sine.freqs_hz': list(FREQS_HZ), 'ste
         'stepped_sine.amplitude_m': 0.01, 'sample_period_s': 0.001}
 
 
-@pytest.fixture(scope='module')
-def measured():
-    """The live estimators fed the replica's run, as the analysis node would be fed the rig's."""
+def measure(plant: dict, road: dict, duration_s: float | None = None):
+    """The live estimators fed the replica's run, as the analysis node would be fed the rig's:
+    (configuration, [(dwell, prediction)], analyzer, last state time s)."""
     from skyhook_analysis.numerics.replica import setup_from_parameters
-    config = RigConfiguration({'plant': PLANT, 'controller': CONTROLLER, 'road': ROAD})
-    profile = profile_from_parameters(ROAD)
-    sim = setup_from_parameters({**PLANT, **CONTROLLER}).simulate(profile, profile.duration_s)
+    config = RigConfiguration({'plant': plant, 'controller': CONTROLLER, 'road': road})
+    profile = profile_from_parameters(road)
+    sim = setup_from_parameters({**plant, **CONTROLLER}).simulate(profile, duration_s or profile.duration_s)
     x, v = profile.sample(sim.t_s)
     analyzer = LiveAnalyzer(AnalysisSettings(spectrum_window_s=6.0), QuarterCarParams().static_tyre_load_n)
     analyzer.add_road(np.column_stack([sim.t_s, x, v]))
@@ -35,7 +35,12 @@ def measured():
     analyzer.add_state(np.column_stack([sim.t_s, s[:, 0], s[:, 2], s[:, 1], s[:, 3]]))
     dwells = analyzer.finish()
     predictions = Predictions(config)
-    return config, [(d, predictions.at(d.freq_hz)) for d in dwells], analyzer
+    return config, [(d, predictions.at(d.freq_hz)) for d in dwells], analyzer, float(sim.t_s[-1])
+
+
+@pytest.fixture(scope='module')
+def measured():
+    return measure(PLANT, ROAD)[:3]
 
 
 def test_the_report_has_every_table_file_and_the_gap_in_three_factors(measured, tmp_path):
@@ -91,23 +96,12 @@ def test_a_reference_that_cannot_run_costs_the_report_only_a_note(measured, tmp_
 
 def test_a_run_cut_short_says_so_marks_its_last_dwell_and_lists_those_never_run(tmp_path):
     """Planned: 1.25, 11 and 14 Hz, 12 s each; the plant's states stop at 18 s (killed)."""
-    from skyhook_analysis.numerics.replica import setup_from_parameters
     from skyhook_analysis.report.run_extent import run_extent
-    road = {**ROAD, 'stepped_sine.freqs_hz': [1.25, 11.0, 14.0]}
-    plant = {**PLANT, 'duration_s': 36.0}
-    config = RigConfiguration({'plant': plant, 'controller': CONTROLLER, 'road': road})
-    profile = profile_from_parameters(road)
-    sim = setup_from_parameters({**plant, **CONTROLLER}).simulate(profile, 18.0)
-    x, v = profile.sample(sim.t_s)
-    analyzer = LiveAnalyzer(AnalysisSettings(spectrum_window_s=6.0), QuarterCarParams().static_tyre_load_n)
-    analyzer.add_road(np.column_stack([sim.t_s, x, v]))
-    s = sim.states
-    analyzer.add_state(np.column_stack([sim.t_s, s[:, 0], s[:, 2], s[:, 1], s[:, 3]]))
-    dwells = analyzer.finish()
-    assert [round(d.freq_hz, 3) for d in dwells] == [1.25, 11.0]
-    predictions = Predictions(config)
-    extent = run_extent(config.parameters, float(sim.t_s[-1]), 'analysis: no plant on /plant/state for 2.0 s')
-    text = write_report(tmp_path, config, [(d, predictions.at(d.freq_hz)) for d in dwells], analyzer.ride_summary(),
+    config, results, analyzer, ended_s = measure({**PLANT, 'duration_s': 36.0},
+                                                 {**ROAD, 'stepped_sine.freqs_hz': [1.25, 11.0, 14.0]}, 18.0)
+    assert [round(d.freq_hz, 3) for d, _ in results] == [1.25, 11.0]
+    extent = run_extent(config.parameters, ended_s, 'analysis: no plant on /plant/state for 2.0 s')
+    text = write_report(tmp_path, config, results, analyzer.ride_summary(),
                         DelayMeter(), AnalysisSettings(), offline_reference=False, extent=extent).read_text()
     document = json.loads((tmp_path / 'analysis.json').read_text())
     assert document['warnings'][0] == ('the run ended early: the plant\'s last state is at 18.000 s of the 36.000 s '
