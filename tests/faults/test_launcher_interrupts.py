@@ -156,3 +156,17 @@ def test_with_controller_restarts_a_killed_controller_is_restarted_and_the_run_c
     assert any('fail-safe damper' in w for w in document['warnings']), document['warnings']
     assert not document['run']['ended_early'] and len(document['dwells']) == 2
     assert launcher.nodes_left() == []
+
+
+def test_without_controller_restarts_a_killed_controller_ends_the_run(tmp_path):
+    out = tmp_path / 'run'
+    launcher = Launcher(out, *RUN)
+    launcher.wait_for(launcher.stepping, 120.0, 'the rig stepping')
+    listed = subprocess.run(['pgrep', '-f', f'controller_node --ros-args .*{out}/params.yaml'], capture_output=True,
+                            text=True).stdout.split()
+    assert listed, 'no controller process'
+    subprocess.run(['kill', '-KILL', listed[0]], check=True)
+    assert launcher.finish(300.0) == 1, launcher.stderr[-3000:]
+    assert 'controller_node exited with code -9' in launcher.stderr
+    assert launcher.nodes_left() == []
+    assert json.loads((out / 'analysis.json').read_text())['run']['ended_early']
