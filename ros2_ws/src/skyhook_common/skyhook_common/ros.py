@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 
 from rclpy import _rclpy_pybind11 as _rclpy
 from rclpy.exceptions import InvalidHandle
@@ -130,6 +131,7 @@ class ServiceResponder:
         self._node = node
         self._interval_s = interval_s
         self._next_s = 0.0
+        self.undelivered = 0    # responses to a client whose response reader had not matched yet
 
     def poll(self) -> int:
         """Serve what is pending if `interval_s` has passed; returns the requests answered."""
@@ -151,6 +153,19 @@ class ServiceResponder:
                     break
                 if header is None:
                     break
-                service.send_response(service.callback(request, service.srv_type.Response()), header)
+                response = service.callback(request, service.srv_type.Response())
+                # A client that asks at once after discovering the service may not be matched
+                # for the reply yet: rclpy then warns "failed to send response (timeout)" on the
+                # node's terminal. The analysis node, the usual asker, has the values from their
+                # re-announcement on /parameter_events either way (ParameterAnnouncer), so the
+                # lost reply is counted here instead of warned about.
+                with warnings.catch_warnings(record=True) as caught:
+                    warnings.simplefilter('always', RuntimeWarning)
+                    service.send_response(response, header)
+                for warning in caught:
+                    if 'failed to send response' in str(warning.message):
+                        self.undelivered += 1
+                    else:
+                        warnings.warn_explicit(warning.message, warning.category, warning.filename, warning.lineno)
                 answered += 1
         return answered
