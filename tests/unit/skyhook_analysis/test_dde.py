@@ -202,6 +202,18 @@ def test_floquet_multipliers_of_the_passive_car_are_exp_of_its_eigenvalues():
     assert np.all(res.converged) and list(res.orbit_source) == ['passive', 'passive']
 
 
+def test_a_shooting_result_does_not_depend_on_the_rest_of_the_batch():
+    """10.6 Hz, tau = 0.2 s is found by shooting; its start run once took its length from the
+    batch's lowest frequency (|mu| 1.1233 alone, 1.1157 beside 3 Hz)."""
+    options = DdeOptions(max_duration_s=20.0)
+    law = DamperLaw('paper', 0.2)
+    alone = floquet_multipliers(PAPER, law, [10.6], 0.01, options, half_step=False)
+    batch = floquet_multipliers(PAPER, law, [3.0, 10.6], 0.01, options, half_step=False)
+    assert alone.orbit_source[0] == batch.orbit_source[1] == 'shooting'
+    # to the Newton tolerance (the averaging start is solved for the batch at once): 2e-9
+    assert batch.max_modulus[1] == pytest.approx(alone.max_modulus[0], rel=1e-7)
+
+
 def test_floquet_of_the_skyhook_response_is_stable_where_it_settles():
     res = floquet_multipliers(PAPER, DamperLaw('paper', 0.01), [1.24, 6.0], 0.01, STEADY)
     assert np.all(res.periodic) and np.all(res.max_modulus < 1.0)

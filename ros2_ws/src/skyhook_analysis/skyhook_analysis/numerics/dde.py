@@ -492,12 +492,14 @@ def _floquet_at(params, law, freqs, b, base, n_keep, relative_eps, newton_iterat
         zr = avg.ar * np.exp(1j * avg.thetar)
         w = 2.0 * math.pi * freqs[todo]
         phasors = np.stack([z2 - zr, 1j * w * (z2 - zr), z2, 1j * w * z2], axis=1)
-        short = DdeOptions(**{**base.__dict__, 'protocol': 'paper', 'initial': 'rest',
-                              'duration_s': 2.0 / freqs[todo].min(), 'measure_s': 0.5 / freqs[todo].max()})
-        run = simulate_dde_batch(params, law, freqs[todo], b, short, initial_phasors=phasors)
-        cfg, hxs, hds, sts, ks, ring = run._final
+        # One run per frequency, two of its periods long: a start run sized by the batch's
+        # lowest frequency would make each shooting result depend on the rest of the batch.
         for j, i in enumerate(todo):
-            finals[i] = (cfg[j], hxs[j, :ring[j]].copy(), hds[j, :ring[j]].copy(), sts[j].copy(), int(ks[j]))
+            short = DdeOptions(**{**base.__dict__, 'protocol': 'paper', 'initial': 'rest',
+                                  'duration_s': 2.0 / freqs[i], 'measure_s': 0.5 / freqs[i]})
+            run = simulate_dde_batch(params, law, freqs[i:i + 1], b, short, initial_phasors=phasors[j:j + 1])
+            cfg, hxs, hds, sts, ks, ring = run._final
+            finals[i] = (cfg[0], hxs[0, :ring[0]].copy(), hds[0, :ring[0]].copy(), sts[0].copy(), int(ks[0]))
     car = car_tuple(params)
     mult = np.full((n, n_keep), np.nan, dtype=complex)
     dims = np.zeros(n, dtype=int)
