@@ -1,8 +1,9 @@
 """The vehicle's parameters (paper Tables 1 and 2): the object plant, controller and analysis share.
 
-The equations that use them are in skyhook_plant.quarter_car; a controller needs only the
-parameters (c_min, c_max, masses), so they live here, where it can import them without
-the plant.
+The equations that use them are in skyhook_common.quarter_car_model (re-exported with the
+rest of the model by skyhook_plant.quarter_car); a controller needs the parameters
+(c_min, c_max, masses) and, for its state predictor, the equations, so both live in the
+common package, where it can import them without the plant.
 """
 
 from __future__ import annotations

@@ -10,12 +10,19 @@ Delay models (with the plant's damper_mode):
     paper        delay_applies_to=relative_velocity, plant force:  F(t) = c(s(t)) vr(t - tau)
     force        delay_applies_to=command,           plant force:  F(t) = c(s(t - tau)) vr(t - tau)
     coefficient  delay_applies_to=command,  plant semi_active:     F(t) = c(s(t - tau)) vr(t)
+
+Delay compensation (compensation.py, off by default): `predictor` runs the law on the
+state predicted at the time its command acts (command delay model only); `phase_lead`
+leads the delayed relative velocity (paper model) or the velocities the law sees
+(command model). Without compensation `step` is the plain path, unchanged; with it the
+core binds `step` to the compensated one at construction.
 """
 
 from __future__ import annotations
 
 from skyhook_common.errors import ParameterError
 from skyhook_common.vehicle import QuarterCarParams
+from skyhook_controller.compensation import CompensationConfig, PhaseLead, StatePredictor
 from skyhook_controller.delay_queue import DelayConfig, DelayQueue, StampOrderError
 from skyhook_controller.laws import Law
 
@@ -33,15 +40,21 @@ class ControllerCore:
         delay: the transport delay configuration.
         restart_jump_back_s: a state stamped more than this before the previous one
             starts a new run (respond).
+        compensation: the delay compensation (default none; compensation.py).
     Raises:
         ParameterError: delay_applies_to = relative_velocity with a law whose output is a
-            force (the paper's model needs a coefficient to multiply the delayed vr).
+            force (the paper's model needs a coefficient to multiply the delayed vr); a
+            compensation the delay configuration cannot serve (CompensationConfig.check).
     """
 
-    def __init__(self, law: Law, vehicle: QuarterCarParams, delay: DelayConfig, restart_jump_back_s: float = 1.0):
+    def __init__(self, law: Law, vehicle: QuarterCarParams, delay: DelayConfig, restart_jump_back_s: float = 1.0,
+                 compensation: CompensationConfig | None = None):
         if delay.applies_to == 'relative_velocity' and law.output != 'coefficient':
             raise ParameterError('delay_applies_to', delay.applies_to,
                                  f"needs a law with coefficient output ('{law.name}' gives a force); use 'command'")
+        compensation = compensation or CompensationConfig()
+        compensation.check(delay)
+        self.compensation = compensation
         self.law = law
         self.vehicle = vehicle
         self.delay = delay
@@ -58,6 +71,29 @@ class ControllerCore:
         self.steps = 0
         self.initial_commands = 0
         self.restarted_from_ns: int | None = None   # the stamp sim time jumped back from, at the last restart
+        self.predictor: StatePredictor | None = None
+        self._leads: tuple[PhaseLead, ...] = ()
+        self._tau_ns = delay.effective_tau_ns
+        if compensation.enabled and delay.delay_periods:     # tau = 0: nothing to compensate
+            if compensation.kind == 'predictor':
+                self.predictor = StatePredictor(vehicle, delay.period_ns, delay.delay_periods, compensation,
+                                                self._initial_coeff)
+                self.step = self._step_predicted
+            else:
+                lead = (delay.effective_tau_s, delay.period_s, compensation.lead_pole_ratio)
+                self._leads = (PhaseLead(*lead), PhaseLead(*lead))
+                self.step = self._step_lead_command if self._delay_command else self._step_lead_relative_velocity
+
+    def compensation_description(self) -> str:
+        """The compensation that runs, e.g. 'predictor(road=zero, damper_mode=force, substeps=2)'."""
+        inactive = self.compensation.enabled and not self.delay.delay_periods
+        return self.compensation.describe() + (' (inactive: tau = 0)' if inactive else '')
+
+    def describe(self) -> str:
+        """One line: the law, the delay that runs and the compensation."""
+        delay = self.delay
+        return (f'law {self.law.describe()}, tau {delay.effective_tau_s:g} s ({delay.delay_periods} periods), '
+                f'delay applies to {delay.applies_to}, compensation {self.compensation_description()}')
 
     @property
     def last_stamp_ns(self) -> int | None:
@@ -69,6 +105,10 @@ class ControllerCore:
         self.law.reset()
         self.queue = DelayQueue.from_config(self.delay)
         self._last_stamp_ns = None
+        if self.predictor is not None:
+            self.predictor.reset()
+        for lead in self._leads:
+            lead.reset()
 
     def respond(self, stamp_ns: int, x1: float, v1: float, x2: float, v2: float):
         """(command, event) for a state as a live controller gets it.
@@ -133,3 +173,65 @@ class ControllerCore:
             self.initial_commands += 1
             return self._initial_coeff * vr, vr
         return out * vr_delayed, vr_delayed
+
+    # -- compensated steps (bound to `step` at construction; the plain path above is untouched) --
+
+    def _check_stamp(self, stamp_ns: int) -> None:
+        last = self._last_stamp_ns
+        if last is not None and stamp_ns <= last:
+            raise StampOrderError(f'state stamp {stamp_ns} ns is not after the previous one ({last} ns)')
+        self._last_stamp_ns = stamp_ns
+        self.steps += 1
+
+    def _step_predicted(self, stamp_ns: int, x1: float, v1: float, x2: float, v2: float) -> tuple[float, float]:
+        """`step` with the state predictor (command delay model): the law runs on the state
+        predicted at stamp_ns + tau, when the command it gives acts."""
+        self._check_stamp(stamp_ns)
+        predictor = self.predictor
+        state = (x1, v1, x2, v2)
+        predictor.observe(stamp_ns, state)
+        queue = self.queue
+        released = queue.release(stamp_ns)      # nothing pushed now is due before stamp_ns + tau
+        p1, pv1, p2, pv2 = predictor.predict(stamp_ns, state, released, queue.pending())
+        out = self._law_command(stamp_ns + self._tau_ns, p1, pv1, p2, pv2)
+        vr_predicted = pv2 - pv1
+        entry = (out * vr_predicted if self._coefficient_law else out, vr_predicted)
+        queue.push(stamp_ns, entry)
+        if released is None:
+            self.initial_commands += 1
+            vr = v2 - v1
+            released = (self._initial_coeff * vr, vr)
+        predictor.acted(stamp_ns, state, released, entry)
+        return released
+
+    def _step_lead_command(self, stamp_ns: int, x1: float, v1: float, x2: float, v2: float) -> tuple[float, float]:
+        """`step` with the phase lead, command delay model: the law sees led velocities."""
+        self._check_stamp(stamp_ns)
+        lead1, lead2 = self._leads
+        w1 = lead1(v1)
+        w2 = lead2(v2)
+        vr_led = w2 - w1
+        out = self._law_command(stamp_ns, x1, w1, x2, w2)
+        queue = self.queue
+        queue.push(stamp_ns, (out * vr_led if self._coefficient_law else out, vr_led))
+        released = queue.release(stamp_ns)
+        if released is None:
+            self.initial_commands += 1
+            vr = v2 - v1
+            return self._initial_coeff * vr, vr
+        return released
+
+    def _step_lead_relative_velocity(self, stamp_ns: int, x1: float, v1: float, x2: float,
+                                     v2: float) -> tuple[float, float]:
+        """`step` with the phase lead, paper delay model: F = c(s(t)) L[vr(. - tau)](t)."""
+        self._check_stamp(stamp_ns)
+        vr = v2 - v1
+        out = self._law_command(stamp_ns, x1, v1, x2, v2)
+        queue = self.queue
+        queue.push(stamp_ns, vr)
+        vr_delayed = queue.release(stamp_ns)
+        if vr_delayed is None:
+            self.initial_commands += 1
+            return self._initial_coeff * vr, vr
+        vr_led = self._leads[0](vr_delayed)
+        return out * vr_led, vr_led

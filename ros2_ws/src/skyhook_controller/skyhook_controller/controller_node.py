@@ -45,6 +45,7 @@ from skyhook_common.ros import (
 )
 from skyhook_common.sequence import OUT_OF_SEQUENCE, GridSequence
 from skyhook_common.vehicle import vehicle_from
+from skyhook_controller.compensation import CompensationConfig
 from skyhook_controller.controller_core import OUT_OF_ORDER, REPEATED, ControllerCore
 from skyhook_controller.delay_queue import DelayConfig
 from skyhook_controller.laws import law_class
@@ -84,7 +85,8 @@ class ControllerNode(Node):
         self.command_match_timeout_s = p['command_match_timeout_s']
         self.first_command_of_run = True
         diagnostics_period_s = p['diagnostics_period_s']
-        self.core = ControllerCore(self.law, self.vehicle, self.delay, p['restart_jump_back_s'])
+        self.compensation = CompensationConfig.from_parameters(p)
+        self.core = ControllerCore(self.law, self.vehicle, self.delay, p['restart_jump_back_s'], self.compensation)
         # the plant's grid: a state stamped elsewhere is rejected without displacing the run's own
         self.state_sequence = GridSequence(round(p['period_s'] * 1e9))
         self.restart_jump_back_ns = round(p['restart_jump_back_s'] * 1e9)
@@ -118,7 +120,8 @@ class ControllerNode(Node):
         self.get_logger().info(
             f'controller ready: law {self.law.describe()}, tau {self.delay.tau_s:g} s (effective '
             f'{self.delay.effective_tau_s:g} s = {self.delay.delay_periods} periods of {self.delay.period_s:g} s), '
-            f'delay applies to {self.delay.applies_to}, initial command {self.delay.initial_command}')
+            f'delay applies to {self.delay.applies_to}, initial command {self.delay.initial_command}, '
+            f'compensation {self.core.compensation_description()}')
 
     def run(self) -> int:
         """Answer states until SIGINT/SIGTERM; exit status 0."""
@@ -301,6 +304,7 @@ class ControllerNode(Node):
             ('delay_periods', delay.delay_periods),
             ('period_s', repr(delay.period_s)),
             ('initial_command', delay.initial_command),
+            ('compensation', self.core.compensation_description()),
             ('queue_depth', len(self.core.queue)),
             ('states_received', self.received),
             ('commands_sent', self.sent),

@@ -167,6 +167,10 @@ class DelayQueue:
         self._last_due_ns = due
         self._queue.append((due, value))
 
+    def pending(self):
+        """The entries still to be released, oldest first: (due ns, value) pairs (read only)."""
+        return self._queue
+
     def release(self, now_ns: int):
         """The newest entry due at or before now_ns (held after release), or None before any."""
         queue = self._queue

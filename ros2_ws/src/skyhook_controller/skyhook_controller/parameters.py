@@ -14,6 +14,7 @@ from skyhook_common.parameters import Parameter, ParameterSpec
 from skyhook_common.topics import CLOCK, DAMPER_COMMAND, PLANT_STATE
 from skyhook_common.vehicle import VEHICLE_PARAMETERS
 
+from .compensation import COMPENSATIONS, PREDICTOR_DAMPER_MODES, PREDICTOR_ROADS
 from .delay_queue import DELAY_APPLIES_TO, INITIAL_COMMANDS
 from .laws import ENTRY_POINT_GROUP, Law, law_class, law_names
 
@@ -33,6 +34,20 @@ CONTROLLER = ParameterSpec('controller', [
     Parameter('delay_drop_probability', 0.0, 'robustness tests: probability an entry is lost', minimum=0.0,
               maximum=1.0, exclusive_maximum=True),
     Parameter('delay_seed', 0, 'seed of the jitter and drop draws'),
+    Parameter('compensation', 'none', 'delay compensation. predictor: the law runs on the state predicted at the '
+              'time its command acts, from the plant model, the queued commands and compensation_road '
+              '(delay_applies_to command only); phase_lead: the lead (1 + tau s)/(1 + g tau s) on the delayed '
+              'relative velocity (relative_velocity) or on the velocities the law sees (command)',
+              choices=COMPENSATIONS, checked_by='combination with delay_applies_to'),
+    Parameter('compensation_road', 'zero', 'predictor: the road over the delay. zero: velocity 0, height held at '
+              'its estimate; held: velocity held at its estimate (both estimated from the measured states)',
+              choices=PREDICTOR_ROADS),
+    Parameter('compensation_damper_mode', 'force', "predictor: how the plant applies a command; set the plant's "
+              'damper_mode', choices=PREDICTOR_DAMPER_MODES),
+    Parameter('compensation_substeps', 2, "predictor: RK4 sub-steps per period of its model; set the plant's "
+              'substeps', minimum=1),
+    Parameter('phase_lead_pole_ratio', 0.1, 'phase_lead: g, the pole 1/(g tau) over the zero 1/tau (gain up to 1/g)',
+              minimum=0.0, maximum=1.0, exclusive_minimum=True),
     Parameter('restart_jump_back_s', 1.0, 'a state stamped more than this before the previous one starts a new run',
               's', **POSITIVE),
     Parameter('min_command_subscribers', 1, f'readers of {DAMPER_COMMAND} to be matched before the first command '

@@ -178,6 +178,8 @@ def unsupported(setup: RigSetup) -> str | None:
         return f"law '{setup.law.name}' has no compiled form (compiled: {', '.join(LAW_CODES)})"
     if setup.delay.jitter_periods or setup.delay.drop_probability:
         return 'delay jitter and drops are not compiled'
+    if setup.compensation is not None and setup.compensation.enabled:
+        return 'delay compensation is not compiled'
     if setup.delay.applies_to == 'relative_velocity' and setup.law.output != 'coefficient':
         return 'the paper delay model needs a coefficient law'
     return None

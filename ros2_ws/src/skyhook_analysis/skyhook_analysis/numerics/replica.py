@@ -23,6 +23,7 @@ from skyhook_common.delay_models import delay_model_name
 from skyhook_common.errors import ParameterError, require_positive
 from skyhook_common.stamps import NS_PER_S
 from skyhook_common.vehicle import QuarterCarParams
+from skyhook_controller.compensation import CompensationConfig
 from skyhook_controller.controller_core import ControllerCore
 from skyhook_controller.delay_queue import DelayConfig
 from skyhook_controller.laws import Law, law_class
@@ -139,7 +140,8 @@ def road_samples(profile, last_stamp_ns: int, sample_period_ns: int):
 
 def simulate(vehicle: QuarterCarParams, plant: PlantConfig, profile, duration_s: float, law: Law | None = None,
              delay: DelayConfig | None = None, initial_state=(0.0, 0.0, 0.0, 0.0),
-             road_sample_period_s: float | None = None) -> DiscreteRigResult:
+             road_sample_period_s: float | None = None,
+             compensation: CompensationConfig | None = None) -> DiscreteRigResult:
     """Run the discretized closed loop for duration_s of sim time.
 
     Args:
@@ -151,6 +153,7 @@ def simulate(vehicle: QuarterCarParams, plant: PlantConfig, profile, duration_s:
         delay: the controller's delay (default DelayConfig with the plant's period).
         initial_state: (x1, x1', x2, x2') at t = 0.
         road_sample_period_s: road node's sample_period_s (default: the control period).
+        compensation: the controller's delay compensation (default none).
     Returns:
         DiscreteRigResult.
     Raises:
@@ -169,7 +172,7 @@ def simulate(vehicle: QuarterCarParams, plant: PlantConfig, profile, duration_s:
         if delay.period_ns != period_ns:
             raise ParameterError('period_s', delay.period_s,
                                  f"controller's period must equal the plant's ({plant.period_s} s)")
-        core = ControllerCore(law, vehicle, delay)
+        core = ControllerCore(law, vehicle, delay, compensation=compensation)
 
     buffer = RoadSampleBuffer()
     for stamp, x, v in zip(*road_samples(profile, steps * period_ns, sample_ns)):
@@ -273,12 +276,14 @@ class RigSetup:
     plant: PlantConfig
     law: Law | None
     delay: DelayConfig | None
+    compensation: CompensationConfig | None = None
 
     def simulate(self, profile, duration_s: float, initial_state=(0.0, 0.0, 0.0, 0.0),
                  road_sample_period_s: float | None = None) -> DiscreteRigResult:
         """`simulate` with this set-up."""
         return simulate(self.vehicle, self.plant, profile, duration_s, law=self.law, delay=self.delay,
-                        initial_state=initial_state, road_sample_period_s=road_sample_period_s)
+                        initial_state=initial_state, road_sample_period_s=road_sample_period_s,
+                        compensation=self.compensation)
 
 
 def setup_from_parameters(parameters: dict) -> RigSetup:
@@ -287,7 +292,8 @@ def setup_from_parameters(parameters: dict) -> RigSetup:
     Args:
         parameters: name -> value as the plant and the controller read them (the vehicle
             m1 ... zeta_max, period_s, substeps, damper_mode, passive_zeta, fallback_zeta,
-            law and its parameters, tau_s, delay_applies_to, initial_command, delay_*);
+            law and its parameters, tau_s, delay_applies_to, initial_command, delay_*,
+            compensation*, phase_lead_pole_ratio);
             missing names take the nodes' defaults, other names are ignored.
     Raises:
         ParameterError: a value is invalid (named as the node would name it).
@@ -303,4 +309,4 @@ def setup_from_parameters(parameters: dict) -> RigSetup:
                    'initial_command': 'initial_command', 'delay_jitter_s': 'jitter_s',
                    'delay_drop_probability': 'drop_probability', 'delay_seed': 'seed'}
     delay = DelayConfig(**{field: parameters[name] for name, field in delay_names.items() if name in parameters})
-    return RigSetup(vehicle, plant, law, delay)
+    return RigSetup(vehicle, plant, law, delay, CompensationConfig.from_parameters(parameters))
