@@ -133,3 +133,17 @@ def test_a_run_with_nothing_measured_says_so_and_still_writes_the_csv_header(tmp
         assert list(reader) == [] and 'harmonic_ratio' in reader.fieldnames
     assert not [w for w in recwarn.list if 'No artists with labels' in str(w.message)]
     assert (tmp_path / 'transmissibility.png').stat().st_size > 5_000
+
+
+def test_a_compensated_run_gets_the_replica_but_no_uncompensated_theory():
+    """Averaging and the DDE model the plain law: against them the compensation would look like a gap."""
+    from skyhook_analysis.report.rig_configuration import configuration_problem, theory_problem
+    from skyhook_analysis.report.rig_report import offline_numerics
+    config = RigConfiguration({'plant': PLANT, 'road': ROAD, 'controller': {
+        **CONTROLLER, 'delay_applies_to': 'command', 'compensation': 'predictor'}})
+    assert 'compensation predictor' in config.label()
+    assert configuration_problem(config) is None
+    assert "no prediction for compensation 'predictor'" in theory_problem(config)
+    assert offline_numerics(config, [1.25], 0.01) is None
+    plain = RigConfiguration({'plant': PLANT, 'road': ROAD, 'controller': CONTROLLER})
+    assert theory_problem(plain) is None and 'compensation' not in plain.label()

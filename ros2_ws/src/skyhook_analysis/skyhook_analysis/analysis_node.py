@@ -34,8 +34,8 @@ from skyhook_analysis.parameters import ANALYSIS as PARAMETERS
 from skyhook_analysis.report.rig_configuration import (
     Predictions,
     RigConfiguration,
-    configuration_problem,
     dwell_comparison,
+    theory_problem,
 )
 from skyhook_analysis.report.rig_report import write_report
 from skyhook_analysis.report.run_extent import RunExtent, run_extent
@@ -223,7 +223,7 @@ class AnalysisNode(Node):
                 self._reject(topics.RIG_CONFIGURATION, 'not_a_configuration', -1, str(err))
 
     def _use_configuration(self, config: RigConfiguration) -> None:
-        problem = configuration_problem(config)
+        problem = theory_problem(config)
         self._config = config
         if problem:
             self._config_note = problem

@@ -79,6 +79,11 @@ class RigConfiguration:
         return delay_model_name(self.controller.get('delay_applies_to', 'relative_velocity'), self.damper_mode)
 
     @property
+    def compensation(self) -> str:
+        """The controller's delay compensation ('none', 'predictor', 'phase_lead')."""
+        return 'none' if self.passive else str(self.controller.get('compensation', 'none'))
+
+    @property
     def tau_s(self) -> float:
         """The configured delay, s (0 for a passive damper)."""
         return 0.0 if self.passive else float(self.controller.get('tau_s', 0.01))
@@ -105,8 +110,9 @@ class RigConfiguration:
             return 'rig configuration unknown (no parameters from the nodes or the bag)'
         if self.passive:
             return f'passive damper, zeta = {self.passive_zeta:g}'
+        compensated = f', compensation {self.compensation}' if self.compensation != 'none' else ''
         return (f'{self.delay_model} delay model, tau = {self.effective_tau_s:g} s (configured {self.tau_s:g} s), '
-                f'law {self.law}')
+                f'law {self.law}{compensated}')
 
     def to_json(self) -> str:
         return json.dumps({'source': self.source, 'parameters': self.parameters}, sort_keys=True)
@@ -213,7 +219,7 @@ def dwell_comparison(dwell, prediction: Prediction | None) -> dict:
 
 
 def configuration_problem(config: RigConfiguration) -> str | None:
-    """Why predictions cannot be made for `config`, or None."""
+    """Why `config` cannot be simulated offline (the replica), or None."""
     if not config.known:
         return config.label()
     try:
@@ -221,3 +227,16 @@ def configuration_problem(config: RigConfiguration) -> str | None:
     except ParameterError as err:
         return str(err)
     return None
+
+
+def theory_problem(config: RigConfiguration) -> str | None:
+    """Why the continuous-time references (averaging, the DDE) do not apply to `config`, or None.
+
+    They model the law uncompensated: a compensated run compared with them would show the
+    compensation as a gap to theory, so a compensated run gets none.
+    """
+    problem = configuration_problem(config)
+    if problem is None and config.compensation != 'none':
+        problem = (f"averaging and the DDE model the law without compensation: no prediction for "
+                   f"compensation '{config.compensation}' (the replica runs it)")
+    return problem

@@ -28,6 +28,7 @@ from skyhook_analysis.report.rig_configuration import (
     configuration_problem,
     dwell_comparison,
     relative_difference,
+    theory_problem,
 )
 from skyhook_analysis.report.run_extent import RunExtent
 from skyhook_common.errors import ParameterError
@@ -37,7 +38,7 @@ from skyhook_plant.quarter_car import passive_transmissibility
 
 def offline_numerics(config: RigConfiguration, freqs_hz, road_amplitude_m: float):
     """DDE transmissibilities (max measure, first harmonic) at freqs_hz, or None if not applicable."""
-    if not freqs_hz or configuration_problem(config) or config.law not in ('skyhook_on_off', 'passive'):
+    if not freqs_hz or theory_problem(config) or config.law not in ('skyhook_on_off', 'passive'):
         return None
     from skyhook_analysis.numerics.dde import DdeOptions, simulate_dde_batch
     from skyhook_analysis.numerics.models import DamperLaw
@@ -367,8 +368,8 @@ def _plot(path: Path, config: RigConfiguration, rows, label: str) -> None:
         vehicle = config.vehicle
         ax_t.loglog(f_line, passive_transmissibility(vehicle, f_line, vehicle.damping_from_ratio(config.passive_zeta)),
                     'k-', lw=1, label=f'passive, exact (zeta = {config.passive_zeta:g})')
-        predictions = Predictions(config)
-        if predictions.averaged:
+        predictions = None if theory_problem(config) else Predictions(config)
+        if predictions is not None and predictions.averaged:
             ax_t.loglog(f_line, predictions.curve(f_line), '--', color='tab:green', lw=1.2,
                         label='averaging method (first order)')
     if rows:
