@@ -5,7 +5,7 @@ rosbag2_bagfile_information:
     nanoseconds: 8000000000
   starting_time:
     nanoseconds_since_epoch: 0
-  message_count: 40037
+  message_count: 40026
   topics_with_message_count:
   - topic_metadata:
       name: /diagnostics
@@ -28,7 +28,29 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-    message_count: 33
+    message_count: 22
+  - topic_metadata:
+      name: /road/profile
+      type: sensor_msgs/msg/JointState
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: volatile
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
+    message_count: 8001
   - topic_metadata:
       name: /clock
       type: rosgraph_msgs/msg/Clock
@@ -96,28 +118,6 @@ rosbag2_bagfile_information:
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
     message_count: 8001
   - topic_metadata:
-      name: /road/profile
-      type: sensor_msgs/msg/JointState
-      serialization_format: cdr
-      offered_qos_profiles:
-      - history: unknown
-        depth: 0
-        reliability: reliable
-        durability: volatile
-        deadline:
-          sec: 9223372036
-          nsec: 854775807
-        lifespan:
-          sec: 9223372036
-          nsec: 854775807
-        liveliness: automatic
-        liveliness_lease_duration:
-          sec: 9223372036
-          nsec: 854775807
-        avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-    message_count: 8001
-  - topic_metadata:
       name: /plant/signals
       type: sensor_msgs/msg/JointState
       serialization_format: cdr
@@ -149,8 +149,9 @@ rosbag2_bagfile_information:
       nanoseconds_since_epoch: 0
     duration:
       nanoseconds: 8000000000
-    message_count: 40037
+    message_count: 40026
   custom_data:
     lost_messages: '0'
+    missed_before_first: '0'
     recorder: skyhook_analysis recorder
   ros_distro: jazzy

@@ -67,13 +67,12 @@ def test_metadata_yaml_is_complete_and_consistent(synthetic_bag):
     assert (bag / info['relative_file_paths'][0]).is_file()
 
 
-def test_log_time_is_sim_time_of_receipt_and_publish_time_is_kept(synthetic_bag):
+def test_log_time_is_the_stamp_and_publish_time_is_kept(synthetic_bag):
     bag, _, (wall_before, wall_after), _ = synthetic_bag
     with BagReader(bag) as reader:
         states = list(reader.messages(['/plant/state']))
         clocks = list(reader.messages(['/clock']))
-    # /clock k goes out before state k, so a state is received at sim time >= its stamp
-    assert all(m.log_time_ns >= leading_time_ns(m.data) for m in states)
+    assert [m.log_time_ns for m in states] == [leading_time_ns(m.data) for m in states]
     assert [m.log_time_ns for m in clocks] == [leading_time_ns(m.data) for m in clocks]
     assert all(wall_before <= m.publish_time_ns <= wall_after for m in states)
     publish = [m.publish_time_ns for m in sorted(states, key=lambda m: m.sequence)]

@@ -8,49 +8,91 @@ import struct
 import pytest
 
 from skyhook_common.errors import ParameterError
-from skyhook_recording import Command, compare_commands
+from skyhook_recording import Command, compare_commands, has_header
 from skyhook_recording.config import (
+    AT_RECEIPT,
+    CLOCK_VALUE,
     RIG_TOPIC_TYPES,
-    ReceiptClock,
+    STAMP,
+    STAMP_OR_ZERO,
+    LogClock,
     Received,
     RecorderConfig,
     ReplayConfig,
     SequenceGaps,
     parse_remap,
     parse_topic_spec,
+    time_rule,
 )
 
 
+def stamped(t_ns: int) -> bytes:
+    return b'\x00\x01\x00\x00' + struct.pack('<iI', *divmod(t_ns, 10**9))
+
+
 def clock(t_ns: int, received_ns: int) -> Received:
-    data = b'\x00\x01\x00\x00' + struct.pack('<iI', *divmod(t_ns, 10**9))
-    return Received('/clock', data, received_ns, received_ns - 5, 0, is_clock=True)
+    return Received('/clock', stamped(t_ns), received_ns, received_ns - 5, 0, CLOCK_VALUE)
 
 
-def state(received_ns: int) -> Received:
-    return Received('/plant/state', b'', received_ns, received_ns - 5, 0)
+def state(stamp_ns: int, received_ns: int) -> Received:
+    return Received('/plant/state', stamped(stamp_ns), received_ns, received_ns - 5, 0, STAMP_OR_ZERO)
 
 
-def test_log_time_is_the_newest_clock_received_before_the_message():
-    rc = ReceiptClock(use_sim_time=True)
-    # taken out of order (states first, clocks last), as the recorder takes them
-    batch = [state(15), state(25), state(5), clock(1_000, 10), clock(2_000, 20), clock(3_000, 30)]
+def diagnostics(stamp_ns: int, received_ns: int) -> Received:
+    return Received('/diagnostics', stamped(stamp_ns), received_ns, received_ns - 5, 0, STAMP)
+
+
+def text(received_ns: int) -> Received:
+    return Received('/analysis/rig_configuration', b'\x00\x01\x00\x00\x03\x00\x00\x00{}\x00', received_ns,
+                    received_ns - 5, 0, AT_RECEIPT)
+
+
+def test_log_time_is_the_stamp_the_clock_value_or_the_sim_time_of_receipt():
+    rc = LogClock(use_sim_time=True)
+    # taken out of order (the others first, clocks last), as the recorder takes them;
+    # state 3_000 is received before its clock (a road sample, sent ahead, would be too)
+    batch = [state(1_000, 15), text(16), state(3_000, 25), diagnostics(0, 26), state(0, 5), diagnostics(2_500, 27),
+             clock(1_000, 10), clock(2_000, 20), clock(3_000, 30)]
     ordered = [(t, m.topic, m.received_ns) for t, m in rc.order(batch)]
     assert ordered == [(0, '/plant/state', 5), (1_000, '/clock', 10), (1_000, '/plant/state', 15),
-                       (2_000, '/clock', 20), (2_000, '/plant/state', 25), (3_000, '/clock', 30)]
-    assert [t for t, _ in rc.order([state(40)])] == [3_000]   # carried over to the next batch
+                       (1_000, '/analysis/rig_configuration', 16), (2_000, '/clock', 20),
+                       (3_000, '/plant/state', 25),
+                       (2_000, '/diagnostics', 26),      # stamp 0 on /diagnostics: unset, at receipt
+                       (2_500, '/diagnostics', 27), (3_000, '/clock', 30)]
+    assert [t for t, _ in rc.order([text(40), diagnostics(0, 41)])] == [3_000, 3_000]   # carried over
+
+
+def test_stamp_zero_is_t0_on_the_rig_streams_and_unset_elsewhere():
+    rc = LogClock(use_sim_time=True)
+    rc.order([clock(5_000, 1)])
+    assert [t for t, _ in rc.order([state(0, 2), diagnostics(0, 3)])] == [0, 5_000]
+
+
+def test_time_rules_follow_the_type_and_the_topic():
+    assert time_rule('/clock', 'rosgraph_msgs/msg/Clock') == CLOCK_VALUE
+    assert time_rule('/plant/signals', 'sensor_msgs/msg/JointState') == STAMP_OR_ZERO
+    assert time_rule('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray') == STAMP
+    assert time_rule('/my/pose', 'geometry_msgs/msg/PoseStamped') == STAMP
+    assert time_rule('/analysis/rig_configuration', 'std_msgs/msg/String') == AT_RECEIPT
+    assert time_rule('/parameter_events', 'rcl_interfaces/msg/ParameterEvent') == AT_RECEIPT   # wall-time stamp
+    assert has_header('# a comment\n\nstd_msgs/Header header\nfloat64 x\n')
+    assert not has_header('builtin_interfaces/Time stamp\n')
 
 
 def test_wall_log_time_without_sim_time():
-    rc = ReceiptClock(use_sim_time=False)
-    assert [t for t, _ in rc.order([state(7), clock(1_000, 3)])] == [3, 7]
+    rc = LogClock(use_sim_time=False)
+    assert [t for t, _ in rc.order([state(9_000, 7), clock(1_000, 3)])] == [3, 7]
 
 
-def test_sim_time_never_goes_back_and_bad_clocks_are_counted():
-    rc = ReceiptClock(use_sim_time=True)
+def test_sim_time_never_goes_back_and_bad_times_are_counted():
+    rc = LogClock(use_sim_time=True)
     rc.order([clock(5_000, 1)])
-    assert [t for t, _ in rc.order([clock(4_000, 2), state(3)])] == [5_000, 5_000]
-    rc.order([Received('/clock', b'\x00', 4, 0, 0, is_clock=True)])
+    # a clock that goes back is logged at its value; the sim time of receipt stays
+    assert [t for t, _ in rc.order([clock(4_000, 2), text(3)])] == [4_000, 5_000]
+    assert [t for t, _ in rc.order([Received('/clock', b'\x00', 4, 0, 0, CLOCK_VALUE)])] == [5_000]
     assert rc.bad_clocks == 1
+    bad = [Received('/plant/state', b'\x00', 5, 0, 0, STAMP_OR_ZERO), state(-1_000_000_000, 6)]
+    assert [t for t, _ in rc.order(bad)] == [5_000, 5_000] and rc.bad_stamps == 2
 
 
 def test_sequence_gaps_count_lost_messages_of_one_publisher():

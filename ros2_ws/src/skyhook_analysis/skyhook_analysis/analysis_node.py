@@ -383,7 +383,8 @@ class AnalysisNode(Node):
             level, message = WARN, f'{self._rejects.total} input messages rejected'
         if (states := self._state_sub.get_publisher_count()) > 1:
             level, message = ERROR, f'{states} publishers on {self._state_sub.topic_name}'
-        self._diagnostics.publish(level, message, self._status())
+        self._diagnostics.publish(level, message, self._status(),
+                                  stamp=self._sequences[topics.PLANT_STATE].last_ns)   # its newest state
 
     # -- the loop -----------------------------------------------------------------------
 

@@ -18,6 +18,7 @@ from rclpy.signals import SignalHandlerOptions
 from skyhook_common.errors import EXIT_BAD_PARAMETER, EXIT_RUNTIME_FAILURE, ParameterError
 from skyhook_common.parameter_names import check_given_parameters, own_parameter_names
 from skyhook_common.ros import given_parameters
+from skyhook_common.stamps import set_stamp
 from skyhook_common.topics import DIAGNOSTICS
 
 #: the command line rclpy was initialized with (init_ros), whose ROS arguments gave the parameters
@@ -184,11 +185,17 @@ class DiagnosticsPublisher:
         return time.monotonic() >= self._next_s
 
     def publish(self, level: int, message: str, values, stamp=None) -> None:
-        """Publish now: level is OK, WARN or ERROR (below), values (key, value) pairs."""
+        """Publish now: level is OK, WARN or ERROR (below), values (key, value) pairs.
+
+        `stamp`: the node's sim time at publication (design.md's stamp table), a
+        builtin_interfaces/Time or integer ns; None leaves it 0 (unset).
+        """
         self._next_s = time.monotonic() + self._interval_s
         array = DiagnosticArray()
-        if stamp is not None:
+        if hasattr(stamp, 'nanosec'):
             array.header.stamp = stamp
+        elif stamp is not None:
+            set_stamp(array.header.stamp, int(stamp))
         array.status = [DiagnosticStatus(
             level=level, name=self._name, message=message,
             hardware_id=self._node.get_fully_qualified_name(),

@@ -119,7 +119,7 @@ class RoadNode(Node):
             if self._diagnostics.due():
                 self._diagnostics.publish(OK, 'publishing', [
                     ('samples_published', self._next_index), ('clock_s', f'{self._clock_ns * 1e-9:.6f}'),
-                    ('profile', type(self._profile).__name__)])
+                    ('profile', type(self._profile).__name__)], stamp=self._clock_ns)
         flush_publishers([self._pub], logger=self.get_logger())
         self.get_logger().info(f'road done: {self._next_index} samples published')
         return 0

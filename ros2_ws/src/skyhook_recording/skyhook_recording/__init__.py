@@ -19,7 +19,14 @@ metadata.yaml is an incomplete bag, never passed off as complete.
 
 from .compare import Command, ComparisonResult, Mismatch, compare_commands, read_commands
 from .errors import BagError
-from .message_types import MessageType, deserialize, leading_time_ns, message_type, message_type_from_definition
+from .message_types import (
+    MessageType,
+    deserialize,
+    has_header,
+    leading_time_ns,
+    message_type,
+    message_type_from_definition,
+)
 from .metadata import read_metadata_file, write_metadata_file
 from .qos import OfferedQos
 from .reader import BagMessage, BagReader, TopicInfo, find_mcap
@@ -41,6 +48,7 @@ __all__ = [
     'compare_commands',
     'deserialize',
     'find_mcap',
+    'has_header',
     'leading_time_ns',
     'message_type',
     'message_type_from_definition',

@@ -1,20 +1,21 @@
 """Recorder and replay configuration and per-message logic (no rclpy; the nodes use it).
 
-The recorder's time rules live here so they can be tested without a ROS graph:
-a message's log time is the sim time at its receipt (the newest /clock value received
-before it, both by their DDS reception timestamps), its publish time the publisher's
+The recorder's time rules live here so they can be tested without a ROS graph: a
+stamped message's log time is its header stamp, /clock's its clock value, any other
+message's the sim time of its receipt (LogClock); its publish time is the publisher's
 source timestamp; sequence gaps of a topic's single publisher count as lost messages.
 """
 
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass, field
 
 from skyhook_common import topics as rig
 from skyhook_common.errors import ParameterError
 from skyhook_common.stamps import NS_PER_S
-from skyhook_recording import BagError, leading_time_ns
+from skyhook_recording import BagError, has_header, leading_time_ns, message_type
 from skyhook_recording.metadata import COMPRESSIONS, MIN_CHUNK_SIZE_BYTES
 
 # The rig's topics and their types (the topic contract, docs/design.md "Topics").
@@ -32,6 +33,10 @@ RIG_TOPIC_TYPES = {
 # Rig topics published latched (transient local): recorded with a transient-local
 # subscription, so the message is in the bag even if it was sent before the match.
 LATCHED_TOPICS = (rig.RIG_CONFIGURATION,)
+# Rig topics every message of which carries its sim time in header.stamp (design.md's
+# stamp table): a stamp of 0 there is t = 0, not an unset stamp.
+TIMED_TOPICS = (rig.ROAD_PROFILE, rig.PLANT_STATE, rig.PLANT_SIGNALS, rig.DAMPER_COMMAND,
+                rig.ANALYSIS_TRANSMISSIBILITY, rig.ANALYSIS_RIDE)
 # Graph topics never recorded by discovery (ROS infrastructure).
 IGNORED_TOPICS = ('/rosout', '/parameter_events')
 # Follow mode: the followed /clock has gone once it has had no publisher for this long.
@@ -110,7 +115,27 @@ class RecorderConfig:
         return cls(output, topics, **kwargs)
 
 
-@dataclass
+# Where a message's log time comes from (Received.time_rule; LogClock).
+AT_RECEIPT = 0      # no time of its own: the sim time of its receipt (the newest /clock received)
+CLOCK_VALUE = 1     # rosgraph_msgs/Clock: its clock value
+STAMP = 2           # header.stamp; 0 means unset (then: at receipt)
+STAMP_OR_ZERO = 3   # header.stamp, 0 included (TIMED_TOPICS: the streams start at t = 0)
+
+
+def time_rule(topic: str, msgtype: str) -> int:
+    """The log-time rule of a topic of type `msgtype` (LogClock).
+
+    Raises:
+        BagError: the type is unknown.
+    """
+    if msgtype == 'rosgraph_msgs/msg/Clock':
+        return CLOCK_VALUE
+    if not has_header(message_type(msgtype).definition):
+        return AT_RECEIPT
+    return STAMP_OR_ZERO if topic in TIMED_TOPICS else STAMP
+
+
+@dataclass(slots=True)
 class Received:
     """One message taken from a subscription, before it is written."""
 
@@ -119,37 +144,72 @@ class Received:
     received_ns: int
     source_ns: int
     sequence: int
-    is_clock: bool = False
+    time_rule: int = AT_RECEIPT
 
 
-class ReceiptClock:
-    """Assigns log times: the sim time at each message's receipt.
+_CDR_LE = b'\x00\x01'                                  # little-endian CDR encapsulation
+_unpack_time_le = struct.Struct('<iI').unpack_from     # builtin_interfaces/Time after the 4-byte header
+
+
+def _received_ns(m: Received) -> int:
+    return m.received_ns
+
+
+class LogClock:
+    """Assigns log times (docs/recording.md#the-bag).
 
     Feed it each batch of taken messages, the /clock ones taken last (so that every
     clock received before any message of the batch is in it); it orders the batch by
-    reception time and gives each message the newest sim time received before it.
-    Before the first /clock the sim time is 0 (a ROS clock with use_sim_time reads 0).
-    With use_sim_time false the log time is the wall time of reception.
+    reception time and gives each message its log time:
+
+    - a stamped message (its type starts with a std_msgs/Header) its header.stamp; a
+      stamp of 0 is unset (logged at receipt) except on TIMED_TOPICS, whose streams begin
+      at t = 0; a negative or unreadable stamp is logged at receipt (`bad_stamps`);
+    - a /clock message its clock value (a negative or unreadable one at receipt, `bad_clocks`);
+    - any other message the sim time of its receipt: the newest /clock value received
+      before it (by DDS reception timestamps), which never goes back; 0 before the first.
+
+    With use_sim_time false every log time is the wall time of reception instead.
     """
 
     def __init__(self, use_sim_time: bool):
         self.use_sim_time = use_sim_time
         self.sim_time_ns = 0
         self.bad_clocks = 0
+        self.bad_stamps = 0
 
     def order(self, batch: list[Received]) -> list[tuple[int, Received]]:
         """(log time ns, message) in reception order."""
-        batch.sort(key=lambda m: m.received_ns)
+        batch.sort(key=_received_ns)
         if not self.use_sim_time:
             return [(m.received_ns, m) for m in batch]
         out = []
+        append = out.append
         for m in batch:
-            if m.is_clock:
+            rule = m.time_rule
+            if rule == AT_RECEIPT:
+                append((self.sim_time_ns, m))
+                continue
+            data = m.data
+            if data[:2] == _CDR_LE and len(data) >= 12:    # what DDS sends here: read inline
+                sec, nanosec = _unpack_time_le(data, 4)
+                t = sec * NS_PER_S + nanosec
+            else:
                 try:
-                    self.sim_time_ns = max(self.sim_time_ns, leading_time_ns(m.data))
+                    t = leading_time_ns(data)
                 except BagError:
+                    t = -1
+            if rule == CLOCK_VALUE:
+                if t < 0:
                     self.bad_clocks += 1
-            out.append((self.sim_time_ns, m))
+                    t = self.sim_time_ns
+                elif t > self.sim_time_ns:
+                    self.sim_time_ns = t
+            elif t <= 0 and not (t == 0 and rule == STAMP_OR_ZERO):
+                if t < 0:
+                    self.bad_stamps += 1
+                t = self.sim_time_ns
+            append((t, m))
         return out
 
 

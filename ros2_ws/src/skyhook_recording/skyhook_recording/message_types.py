@@ -116,6 +116,19 @@ def deserialize(data: bytes, msgtype: str):
         raise BagError(f'{len(data)} bytes do not decode as {msgtype}: {exc}') from None
 
 
+def has_header(definition: str) -> bool:
+    """Whether a type's first field is a std_msgs/Header (its messages are stamped).
+
+    `definition` is the type's ros2msg text (a bag's schema or message_type's); comments
+    and blank lines before the first field are skipped.
+    """
+    for line in definition.splitlines():
+        field = line.split('#', 1)[0].split()
+        if field:
+            return field[0] in ('std_msgs/Header', 'std_msgs/msg/Header', 'Header')
+    return False
+
+
 def leading_time_ns(data: bytes) -> int:
     """The builtin_interfaces/Time at the start of a CDR message, in ns.
 

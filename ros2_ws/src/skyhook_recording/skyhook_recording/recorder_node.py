@@ -1,8 +1,9 @@
 """Recorder node: writes the rig's topics, as serialized messages, into a rosbag2 bag.
 
 Subscribes (raw, no re-encoding) with the rig's QoS, takes messages straight from the
-subscriptions through a wait set (no executor), stamps each with the sim time of its
-receipt (log time) and the publisher's send time (publish time) and hands it to
+subscriptions through a wait set (no executor), gives each its log time (its header
+stamp, /clock its value, an unstamped message the sim time of its receipt:
+config.LogClock) and the publisher's send time (publish time) and hands it to
 bag.BagWriter. SIGINT/SIGTERM finish the bag (summary + metadata.yaml); a write error
 (disk full) stops the recording and leaves the bag marked incomplete.
 
@@ -29,10 +30,11 @@ from skyhook_recording import BagError, BagWriter, OfferedQos, message_type
 from skyhook_recording.config import (
     IGNORED_TOPICS,
     LATCHED_TOPICS,
-    ReceiptClock,
+    LogClock,
     Received,
     RecorderConfig,
     SequenceGaps,
+    time_rule,
 )
 from skyhook_recording.parameters import RECORDER as PARAMETERS
 
@@ -41,6 +43,7 @@ WAIT_TIMEOUT_S = 0.1       # how often the loop checks for a stop request
 BATCH_PERIOD_S = 0.02      # after a round, let messages gather this long: ~50 wake-ups/s, not one per message
 GRAPH_POLL_S = 1.0
 STATUS_PERIOD_S = 5.0
+LOG_TIME_NOTE = {True: 'header stamps, sim time', False: 'wall time of receipt'}
 
 
 class RecorderError(Exception):
@@ -79,6 +82,7 @@ class _Topic:
         self.subscription = subscription
         self.bag_id: int | None = None
         self.single_publisher = True
+        self.time_rule = time_rule(name, msgtype)
 
 
 class Recorder(Node):
@@ -104,7 +108,7 @@ class Recorder(Node):
             except BagError as exc:
                 raise RecorderError(f'topic {name}: {exc}') from None
             message_class(msgtype)
-        self.clock = ReceiptClock(self.get_parameter('use_sim_time').value)
+        self.clock = LogClock(self.get_parameter('use_sim_time').value)
         self.gaps = SequenceGaps()
         self.writer = BagWriter(self.config.output, chunk_size_bytes=self.config.chunk_size_bytes,
                                 compression=self.config.compression)
@@ -117,7 +121,7 @@ class Recorder(Node):
         self._last_status_count = 0
         self.failed: str | None = None
         self.get_logger().info(f'recording {len(self.topics)} topics into {self.writer.path} '
-                               f'(log time: {"sim" if self.clock.use_sim_time else "wall"} time of receipt)')
+                               f'(log time: {LOG_TIME_NOTE[self.clock.use_sim_time]})')
         self._ready = False
         self._check_ready()
 
@@ -171,18 +175,19 @@ class Recorder(Node):
         self._finish()
         return 0
 
-    def _take(self, topic: _Topic, out: list[Received], is_clock: bool) -> None:
+    def _take(self, topic: _Topic, out: list[Received]) -> None:
         handle = topic.subscription.handle
         msg_type = topic.subscription.msg_type
+        name, rule = topic.name, topic.time_rule
         for _ in range(TAKE_BATCH):
             with handle:
                 taken = handle.take_message(msg_type, True)
             if taken is None:
                 return
             data, info = taken
-            out.append(Received(topic.name, data, info.get('received_timestamp') or time.time_ns(),
+            out.append(Received(name, data, info.get('received_timestamp') or time.time_ns(),
                                 info.get('source_timestamp') or 0,
-                                info.get('publication_sequence_number') or 0, is_clock))
+                                info.get('publication_sequence_number') or 0, rule))
 
     def _record_round(self) -> int:
         """Take what is waiting (clock last), write it in reception order; returns the count."""
@@ -190,9 +195,9 @@ class Recorder(Node):
         clock = self.topics.get('/clock')
         for topic in self.topics.values():
             if topic is not clock:
-                self._take(topic, batch, False)
+                self._take(topic, batch)
         if clock is not None:
-            self._take(clock, batch, True)
+            self._take(clock, batch)
         for name in {m.topic for m in batch}:   # gaps only mean loss with a single publisher
             topic = self.topics[name]
             if topic.single_publisher and topic.subscription.get_publisher_count() > 1:
@@ -252,6 +257,10 @@ class Recorder(Node):
         counts = ', '.join(f'{k} {v}' for k, v in self.writer.topic_counts().items())
         self.get_logger().info(f'bag {self.writer.path} closed: {self.writer.message_count} messages '
                                f'({counts}); {self.gaps.total} lost')
+        if self.clock.bad_stamps or self.clock.bad_clocks:
+            self.get_logger().warning(f'{self.clock.bad_stamps} stamped messages with a negative or unreadable '
+                                      f'stamp and {self.clock.bad_clocks} such /clock messages were logged '
+                                      f'at the sim time of their receipt')
         if late:
             self.get_logger().warning('published before the first message recorded (the subscription was matched '
                                    'late): ' + ', '.join(f'{topic} {n}' for topic, n in sorted(late.items())))

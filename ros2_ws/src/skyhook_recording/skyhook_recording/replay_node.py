@@ -31,7 +31,7 @@ from skyhook_common.errors import EXIT_BAD_PARAMETER
 from skyhook_common.node_support import PeerWatch, flush_publishers, refuse_unknown_parameters, run_node
 from skyhook_common.ros import DirectReader, ServiceResponder
 from skyhook_common.stamps import NS_PER_S
-from skyhook_recording import BagError, BagReader, leading_time_ns
+from skyhook_recording import BagError, BagReader, has_header, leading_time_ns
 from skyhook_recording.config import CLOCK_GONE_TIMEOUT_S, RIG_TOPIC_TYPES, ReplayConfig, parse_remap
 from skyhook_recording.parameters import REPLAY as PARAMETERS
 from skyhook_recording.recorder_node import message_class
@@ -88,7 +88,7 @@ class Replay(Node):
         self.reply_sub = None
         if self.config.lockstep_topic:
             info = self.reader.topics[self.config.lockstep_topic]
-            if not info.definition.startswith('std_msgs/Header header'):
+            if not has_header(info.definition):
                 raise ReplayError(f'lockstep_topic {self.config.lockstep_topic} ({info.msgtype}) has no '
                                   f'header.stamp to match answers by')
             reply_type = self._reply_type()
@@ -96,7 +96,7 @@ class Replay(Node):
                                                       lambda _m: None, self.qos, raw=True)
         self.published = {t: 0 for t in self.played}
         self._stamped = {t for t in self.played
-                         if self.reader.topics[t].definition.startswith('std_msgs/Header header')}
+                         if has_header(self.reader.topics[t].definition)}
         self.followed_clock_ns: int | None = None
         self.clock_watch = PeerWatch(CLOCK_GONE_TIMEOUT_S, self.config.clock_silent_timeout_s)
 

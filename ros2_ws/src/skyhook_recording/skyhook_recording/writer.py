@@ -196,7 +196,8 @@ class BagWriter:
 
         Args:
             topic_id: what add_topic returned.
-            log_time_ns: the time the message was received (the bag's time axis).
+            log_time_ns: the message's time on the bag's time axis (the recorder's rule:
+                config.LogClock).
             data: CDR bytes.
             publish_time_ns: when it was published (default: log_time_ns).
             sequence: the publisher's sequence number (kept modulo 2^32).
