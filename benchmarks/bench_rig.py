@@ -13,10 +13,12 @@ ratio of the medians and as the median of each interleaved pair's ratio, which c
 the slow drifts of a shared machine) and what the recorder and the analysis counted.
 
     source scripts/env.sh && python benchmarks/bench_rig.py [--steps 20000] [--repeats 3] [--split] [--udp] [--cpu]
+        [--clock-every-n N [--road-sample-period-s S]]
 
 --split adds, in each round, the loop with the recorder alone and with the analysis alone;
 --udp the full rig with the recorder and the analysis on UDPv4 (the launcher's
---observer-transport udp); --cpu samples every node's threads and prints, per variant, the
+--observer-transport udp); --clock-every-n the full rig with /clock decimated (and the road
+sampled coarser, --road-sample-period-s); --cpu samples every node's threads and prints, per variant, the
 CPU time each process spends per step (its Python thread, Fast DDS's receive and event
 threads) over the middle of the run. Each run line gives the hypervisor's steal time
 during the run: on a shared VM, rounds with a high steal share are not comparable.
@@ -48,7 +50,8 @@ CPU_WINDOW = (0.4, 0.9)   # the part of the plant's life whose CPU use --cpu rep
 
 
 def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'default',
-            sampler: ThreadCpuSampler | None = None) -> dict:
+            sampler: ThreadCpuSampler | None = None, clock_every_n: int = 1,
+            road_sample_period_s: float = 0.001) -> dict:
     """Run the loop with the given observers for `steps` steps; the plant's summary plus counts.
 
     With a sampler, every node process is watched and the result has 'cpu_us_per_step':
@@ -92,10 +95,11 @@ def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'def
     procs += [
         NodeProcess('skyhook_plant', 'road_node', logs / 'road.log',
                     {'profile': 'stepped_sine', 'stepped_sine.freqs_hz': FREQS_HZ,
-                     'stepped_sine.dwell_s': [duration_s / len(FREQS_HZ)], **readers['road']}),
+                     'stepped_sine.dwell_s': [duration_s / len(FREQS_HZ)], 'sample_period_s': road_sample_period_s,
+                     **readers['road']}),
         NodeProcess('skyhook_plant', 'plant_node', logs / 'plant.log',
                     {'duration_s': duration_s, 'damper_mode': 'force', 'summary_file': str(summary),
-                     **readers['plant']}),
+                     'clock_every_n': clock_every_n, **readers['plant']}),
     ]
     plant = procs[-1]
     for proc in procs if sampler is not None else ():
@@ -166,30 +170,39 @@ def main() -> int:
                         help='also run the loop with the recorder alone and with the analysis alone')
     parser.add_argument('--udp', action='store_true',
                         help='also run the full rig with the observers on UDP (--observer-transport udp)')
+    parser.add_argument('--clock-every-n', type=int, default=0, metavar='N',
+                        help='also run the full rig with /clock every N-th step (the main job\'s setting)')
+    parser.add_argument('--road-sample-period-s', type=float, default=0.001, metavar='S',
+                        help='with --clock-every-n: that variant\'s road sample spacing too (default 0.001)')
     parser.add_argument('--cpu', action='store_true',
                         help='print the CPU time per step of each node process and thread class')
     args = parser.parse_args()
     _domain_lock = use_private_domain()  # noqa: F841 - held while the benchmark runs
     print(f'machine: {machine()}; load average before: {os.getloadavg()[0]:.2f}')
-    variants = {'closed loop': ((), 'default'), 'full rig': (OBSERVERS, 'default')}
+    variants = {'closed loop': ((), 'default', {}), 'full rig': (OBSERVERS, 'default', {})}
     if args.split:
-        variants = {'closed loop': ((), 'default'), '+ recorder': (('recorder',), 'default'),
-                    '+ analysis': (('analysis',), 'default'), 'full rig': (OBSERVERS, 'default')}
+        variants = {'closed loop': ((), 'default', {}), '+ recorder': (('recorder',), 'default', {}),
+                    '+ analysis': (('analysis',), 'default', {}), 'full rig': (OBSERVERS, 'default', {})}
     if args.udp:
-        variants['full rig, observers on UDP'] = (OBSERVERS, 'udp')
+        variants['full rig, observers on UDP'] = (OBSERVERS, 'udp', {})
+    if args.clock_every_n:
+        name = f'full rig, /clock every {args.clock_every_n}' + (
+            f', road every {args.road_sample_period_s * 1e3:g} ms' if args.road_sample_period_s != 0.001 else '')
+        variants[name] = (OBSERVERS, 'default', {'clock_every_n': args.clock_every_n,
+                                                 'road_sample_period_s': args.road_sample_period_s})
     rates = {name: [] for name in variants}
     cpu = {name: [] for name in variants}
     for repeat in range(args.repeats):      # interleaved: the machine's load changes between runs
         notes = ''
         steals = []
-        for name, (observers, transport) in variants.items():
+        for name, (observers, transport, settings) in variants.items():
             with tempfile.TemporaryDirectory(prefix='skyhook-bench-') as logs:
                 if args.cpu:
                     with ThreadCpuSampler() as sampler:
-                        result = run_rig(args.steps, Path(logs), observers, transport, sampler)
+                        result = run_rig(args.steps, Path(logs), observers, transport, sampler, **settings)
                     cpu[name].append(result['cpu_us_per_step'])
                 else:
-                    result = run_rig(args.steps, Path(logs), observers, transport)
+                    result = run_rig(args.steps, Path(logs), observers, transport, **settings)
             rates[name].append(result['steps_per_s'])
             steals.append(f'{result["steal"]:.0%}')
             if name == 'full rig':
