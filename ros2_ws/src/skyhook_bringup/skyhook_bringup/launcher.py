@@ -38,6 +38,7 @@ from skyhook_bringup.rig_plan import (
     plan_rig,
 )
 from skyhook_common.delay_models import MODEL_NAMES
+from skyhook_common.topics import PLANT_STATE as PLANT_STATE_TOPIC
 
 READY_TIMEOUT_S = 60.0
 REPORT_TIMEOUT_S = 600.0   # the analysis node's report includes the offline numerics
@@ -398,7 +399,7 @@ def _finish_bag(bag: Path, processes, started: bool) -> None:
     from skyhook_recording import BagError, rebuild_bag
     if not bag.exists():
         return
-    if not started and (not any(bag.glob('*.mcap')) or _no_messages(bag)):
+    if not started and (not any(bag.glob('*.mcap')) or _no_states(bag)):
         shutil.rmtree(bag)
         print(f'bag: none (the run never started; removed {bag})', file=sys.stderr)
         return
@@ -411,11 +412,14 @@ def _finish_bag(bag: Path, processes, started: bool) -> None:
         print(f'bag: the recorder left it unfinished; rebuilt: {result.message}', file=sys.stderr)
 
 
-def _no_messages(bag: Path) -> bool:
+def _no_states(bag: Path) -> bool:
+    """The bag holds no plant state: the nodes' start-up chatter (diagnostics, parameter
+    events), but no step of a run."""
     from skyhook_recording import BagError, BagReader
     try:
         with BagReader(bag) as reader:
-            return all(topic.message_count == 0 for topic in reader.topics.values())
+            states = reader.topics.get(PLANT_STATE_TOPIC)
+            return states is None or states.message_count == 0
     except BagError:
         return False
 

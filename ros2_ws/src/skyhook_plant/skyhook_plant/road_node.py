@@ -20,6 +20,7 @@ from skyhook_common.errors import EXIT_RUNTIME_FAILURE, ParameterError
 from skyhook_common.node_support import (
     OK,
     DiagnosticsPublisher,
+    ParameterAnnouncer,
     PeerWatch,
     flush_publishers,
     refuse_unknown_parameters,
@@ -75,6 +76,7 @@ class RoadNode(Node):
         self._reader = DirectReader(self, [self._clock_sub])
         self._diagnostics = DiagnosticsPublisher(self, 'skyhook_plant: road')
         self._service_responder = ServiceResponder(self)
+        self._parameter_announcer = ParameterAnnouncer(self)
         # Samples go out as bytes in the canonical layout (no message objects per sample).
         self._wire = topic_wire(ROAD_PROFILE)
         self._next_index = 0
@@ -97,6 +99,9 @@ class RoadNode(Node):
                 return EXIT_RUNTIME_FAILURE
             self._service_responder.poll()
             time.sleep(0.02)
+        # For the analysis, which reads the road's parameters when its service reply is lost
+        # (see ParameterAnnouncer): announced before the first sample, so they come first.
+        self._parameter_announcer.announce()
         self._publish_until(self._preview_ns)
         end_ns = None if self._last_index is None else self._last_index * self._period_ns
         clock = self._clock_watch
@@ -120,7 +125,8 @@ class RoadNode(Node):
                 self._diagnostics.publish(OK, 'publishing', [
                     ('samples_published', self._next_index), ('clock_s', f'{self._clock_ns * 1e-9:.6f}'),
                     ('profile', type(self._profile).__name__)], stamp=self._clock_ns)
-        flush_publishers([self._pub], logger=self.get_logger())
+        self._parameter_announcer.announce()
+        flush_publishers([self._pub, self._parameter_announcer.publisher], logger=self.get_logger())
         self.get_logger().info(f'road done: {self._next_index} samples published')
         return 0
 
