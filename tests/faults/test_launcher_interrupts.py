@@ -54,6 +54,13 @@ class Launcher:
                 self.process.kill()
             self._stderr.close()
 
+    def kill_node(self, executable: str) -> None:
+        """SIGKILL the rig's node of that executable (the way a crash ends it)."""
+        listed = subprocess.run(['pgrep', '-f', f'{executable} --ros-args .*{self.out}/params.yaml'],
+                                capture_output=True, text=True).stdout.split()
+        assert listed, f'no {executable} process'
+        subprocess.run(['kill', '-KILL', listed[0]], check=True)
+
     def nodes_left(self) -> list[str]:
         listed = subprocess.run(['pgrep', '-af', f'--ros-args .*{self.out}/params.yaml'], capture_output=True,
                                 text=True).stdout
@@ -125,10 +132,7 @@ def test_a_plant_killed_mid_dwell_gives_a_report_that_says_the_run_ended_early(t
     analysis_log = out / 'logs' / 'analysis.log'
     launcher.wait_for(lambda: analysis_log.exists() and '2.0000 Hz: |x2|/b' in analysis_log.read_text(), 180.0,
                       'the first dwell measured')
-    listed = subprocess.run(['pgrep', '-f', f'plant_node --ros-args .*{out}/params.yaml'], capture_output=True,
-                            text=True).stdout.split()
-    assert listed, 'no plant process'
-    subprocess.run(['kill', '-KILL', listed[0]], check=True)
+    launcher.kill_node('plant_node')
     assert launcher.finish(300.0) == 1, launcher.stderr[-3000:]
     assert launcher.nodes_left() == []
     report = (out / 'report.md').read_text()
@@ -144,10 +148,7 @@ def test_with_controller_restarts_a_killed_controller_is_restarted_and_the_run_c
     out = tmp_path / 'run'
     launcher = Launcher(out, '--freqs-hz', '2.0', '6.0', '--dwell-s', '10', '--controller-restarts', '1')
     launcher.wait_for(launcher.stepping, 120.0, 'the rig stepping')
-    listed = subprocess.run(['pgrep', '-f', f'controller_node --ros-args .*{out}/params.yaml'], capture_output=True,
-                            text=True).stdout.split()
-    assert listed, 'no controller process'
-    subprocess.run(['kill', '-KILL', listed[0]], check=True)
+    launcher.kill_node('controller_node')
     assert launcher.finish(300.0) == 0, launcher.stderr[-3000:]
     assert 'restarting it (0 restart(s) left)' in launcher.stderr
     assert 'control resumed' in (out / 'logs' / 'plant.log').read_text()
@@ -162,10 +163,7 @@ def test_without_controller_restarts_a_killed_controller_ends_the_run(tmp_path):
     out = tmp_path / 'run'
     launcher = Launcher(out, *RUN)
     launcher.wait_for(launcher.stepping, 120.0, 'the rig stepping')
-    listed = subprocess.run(['pgrep', '-f', f'controller_node --ros-args .*{out}/params.yaml'], capture_output=True,
-                            text=True).stdout.split()
-    assert listed, 'no controller process'
-    subprocess.run(['kill', '-KILL', listed[0]], check=True)
+    launcher.kill_node('controller_node')
     assert launcher.finish(300.0) == 1, launcher.stderr[-3000:]
     assert 'controller_node exited with code -9' in launcher.stderr
     assert launcher.nodes_left() == []
