@@ -84,6 +84,23 @@ def test_warnings_name_what_made_the_run_differ_from_the_configured_loop(measure
     assert run_warnings({'skyhook_plant: plant': {'fallback_steps': '0', 'late_commands': '0'}}) == []
 
 
+def test_the_report_says_how_the_loop_was_scheduled_and_warns_once_of_a_refused_priority(measured, tmp_path):
+    config, results, analysis = measured
+    refused = 'real-time scheduling not fully granted (X): running with normal scheduling; to grant it: Y'
+    status = {'skyhook_plant: plant': {'scheduling': 'SCHED_FIFO 50 (loop thread)', 'rt_warning': 'none'},
+              'skyhook_controller: controller': {'scheduling': 'normal scheduling', 'rt_warning': refused},
+              'skyhook_plant: road': {'scheduling': 'normal scheduling', 'rt_warning': refused}}
+    assert run_warnings(status) == [f'controller, road: {refused}']
+    text = write_report(tmp_path, config, results, analysis.ride_summary(), DelayMeter(), AnalysisSettings(),
+                        offline_reference=False, node_status=status).read_text()
+    assert ('Scheduling of the loop: plant SCHED_FIFO 50 (loop thread); controller normal scheduling; road normal '
+            'scheduling; recorder and analysis at normal priority.') in text
+    assert text.count('**Warning:**') == 1
+    bare = write_report(tmp_path / 'bare', config, results, analysis.ride_summary(), DelayMeter(),
+                        AnalysisSettings(), offline_reference=False, node_status={}).read_text()
+    assert 'Scheduling of the loop' not in bare
+
+
 def test_a_reference_that_cannot_run_costs_the_report_only_a_note(measured, tmp_path):
     config, results, analysis = measured
     no_road = RigConfiguration({'plant': PLANT, 'controller': CONTROLLER})

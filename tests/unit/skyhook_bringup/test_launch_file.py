@@ -95,6 +95,17 @@ def test_arguments_reach_the_nodes(launch_file, tmp_path):
     assert (road['stepped_sine.freqs_hz'], road['stepped_sine.dwell_s']) == ([1.0, 5.0], [4.0])
 
 
+def test_real_time_arguments_reach_the_loop_nodes_only(launch_file):
+    nodes, params = _run(launch_file, rt_priority='50', rt_cpus='0', rt_threads='process', record='true')
+    for node in ('road', 'plant', 'controller'):
+        assert (params[node]['rt_priority'], params[node]['rt_cpus'], params[node]['rt_threads']) == \
+            (50, '0', 'process'), node
+    for node in ('recorder', 'analysis'):
+        assert not any(name.startswith('rt_') for name in params[node]), node
+    _, default = _run(launch_file)
+    assert not any(name.startswith('rt_') for values in default.values() for name in values)
+
+
 def test_the_passive_model_has_no_controller_and_a_harmonic_road_its_frequency(launch_file):
     nodes, params = _run(launch_file, delay_model='passive', profile='harmonic', freq_hz='2.5', duration_s='3.0')
     assert 'controller_node' not in nodes

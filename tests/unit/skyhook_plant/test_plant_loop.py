@@ -161,3 +161,65 @@ def test_no_first_answer_within_first_command_timeout_s_is_reported_as_such():
     loop = make_loop(rig, steps=2, command_timeout_s=5.0, first_command_timeout_s=0.02, stop_on_command_timeout=True)
     assert loop.run(2 * H_NS) == 3
     assert rig.events == [('first_fallback', 0)]
+
+
+class LaggingObserver:
+    """An observer (ObserverWatch) that reports progress only while the plant waits for it."""
+
+    def __init__(self, rig):
+        self.rig = rig
+        self.progress_ns = 0
+        self.waits = 0
+
+    def refresh(self):
+        pass
+
+    def slowest(self, t_ns):
+        return 'recorder', t_ns - self.progress_ns
+
+    def wait(self, timeout_s):
+        self.waits += 1
+        self.progress_ns = self.rig.states[-1][0]     # catches up with the newest state sent
+
+
+def test_lockstep_holds_every_look_at_which_the_slowest_observer_is_beyond_the_bound():
+    rig = ScriptedRig()
+    observer = LaggingObserver(rig)
+    loop = make_loop(rig, steps=1000, observers=observer, observer_max_lag_s=0.1)
+    assert loop.run(1000 * H_NS) == 0
+    # it looks every 256 steps: at 0 the observer is not behind; at 256, 512 and 768 it is 256 steps behind
+    assert loop.counts['observer_holds'] == 3 and observer.waits == 3
+    assert [t for event, t in rig.events if event == 'observer_hold'] == [256 * H_NS, 512 * H_NS, 768 * H_NS]
+    assert [t for t, _, _ in rig.states] == [k * H_NS for k in range(1001)]     # nothing skipped or repeated
+    assert loop.observer_lag == ('recorder', H_NS)
+
+
+def test_lockstep_does_not_hold_within_the_bound_or_with_back_pressure_off():
+    for bound_s in (0.3, 0.0):
+        rig = ScriptedRig()
+        observer = LaggingObserver(rig)
+        loop = make_loop(rig, steps=500, observers=observer, observer_max_lag_s=bound_s)
+        assert loop.run(500 * H_NS) == 0     # looks at steps 0 and 256: at most 0.256 s behind
+        assert loop.counts['observer_holds'] == 0 and observer.waits == 0, bound_s
+
+
+class CatchingUpObserver(LaggingObserver):
+    """Reports no progress until the plant has sent `from_step` states, then keeps up."""
+
+    def __init__(self, rig, from_step):
+        super().__init__(rig)
+        self.from_step = from_step
+
+    def refresh(self):
+        if len(self.rig.states) > self.from_step:
+            self.progress_ns = self.rig.states[-1][0]
+
+
+def test_realtime_reports_a_lagging_observer_once_and_when_it_is_back_without_waiting():
+    rig = ScriptedRig()
+    observer = CatchingUpObserver(rig, from_step=600)
+    loop = make_loop(rig, steps=1000, observers=observer, observer_max_lag_s=0.1, rate_factor=50.0)
+    assert loop.run(1000 * H_NS, realtime=True) == 0
+    events = [(event, t // H_NS) for event, t in rig.events if event.startswith('observer')]
+    assert events == [('observer_lagging', 255), ('observer_caught_up', 767)]     # after steps 256 and 768
+    assert loop.counts['observer_lagging'] == 1 and observer.waits == 0 and not loop.observer_lagging

@@ -47,6 +47,7 @@ from skyhook_common.node_support import (
     WARN,
     DiagnosticsPublisher,
     PeerWatch,
+    ProgressReporter,
     flush_publishers,
     refuse_unknown_parameters,
     run_node,
@@ -63,7 +64,7 @@ from skyhook_common.ros import (
 from skyhook_common.sequence import OUT_OF_SEQUENCE, GridSequence
 from skyhook_common.vehicle import QuarterCarParams
 
-WATCHED_STATUS = ('skyhook_plant: plant', 'skyhook_controller: controller')
+WATCHED_STATUS = ('skyhook_plant: plant', 'skyhook_controller: controller', 'skyhook_plant: road')
 # What the analysis reads, as the rig publishes it: topic -> (joint names, array fields, values per field).
 ROAD_PARAMETER_WAIT_S = 5.0   # the road's parameters are optional: wait this much longer for them, s
 BATCH_PERIOD_S = 0.02      # the loop drains its subscriptions this often (fewer wake-ups than one per message)
@@ -89,6 +90,7 @@ class AnalysisNode(Node):
         self._control_rate_divisors = [d for d in p['control_rate_divisors'] if d > 1]
         self._ride_period_s = p['ride_period_s']
         self._watch = PeerWatch(p['plant_gone_timeout_s'], p['plant_silent_timeout_s'])
+        self._progress = ProgressReporter(self)     # for the plant's back-pressure
 
         self._state_sub = self.create_subscription(JointState, topics.PLANT_STATE, ignore, rig_qos(), raw=True)
         self._road_sub = self.create_subscription(JointState, topics.ROAD_PROFILE, ignore, rig_qos(), raw=True)
@@ -394,6 +396,8 @@ class AnalysisNode(Node):
         while not self._stop:
             self._service_responder.poll()
             got = self._drain()
+            state_sequence = self._sequences[topics.PLANT_STATE]
+            self._progress.report(state_sequence.last_ns if state_sequence is not None else None)
             self._resolve_configuration()
             if self._analyzer is not None:
                 self._solve(self._analyzer.poll())

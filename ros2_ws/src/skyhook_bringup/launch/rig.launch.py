@@ -33,6 +33,7 @@ from skyhook_bringup.rig_plan import (
     ROAD,
     load_parameters,
     plan_rig,
+    realtime_overrides,
 )
 from skyhook_common.delay_models import MODEL_NAMES, model_settings
 
@@ -52,6 +53,9 @@ ARGUMENTS = [
     ('bag', 'skyhook_rig_bag', 'bag directory the recorder writes (must not exist)'),
     ('observer_transport', 'default', 'DDS transport of the recorder and the analysis: default | udp'),
     ('report_dir', 'skyhook_rig_report', 'where the analysis node writes report.md, CSV, PNG ("" = no report)'),
+    ('rt_priority', '0', 'SCHED_FIFO priority of the loop nodes (road, plant, controller; 0 = normal scheduling)'),
+    ('rt_cpus', '', 'CPUs to pin the loop nodes to, e.g. "1" ("" = no pinning)'),
+    ('rt_threads', 'loop', 'with rt_priority: loop (each loop thread) | process (all threads of the loop nodes)'),
 ]
 
 #: After a Ctrl-C the analysis writes its report (offline replica, DDE, averaging: about a
@@ -107,6 +111,9 @@ def _nodes(context):
                                   'stepped_sine.freqs_hz': [float(f) for f in yaml.safe_load(arg['freqs_hz'])]})
     if float(arg['dwell_s']) > 0:
         overrides['road']['stepped_sine.dwell_s'] = [float(arg['dwell_s'])]
+    if int(arg['rt_priority']) or arg['rt_cpus']:
+        for node, values in realtime_overrides(int(arg['rt_priority']), arg['rt_cpus'], arg['rt_threads']).items():
+            overrides[node].update(values)
     if arg['profile']:
         overrides['road']['profile'] = arg['profile']
         if arg['profile'] == 'harmonic':

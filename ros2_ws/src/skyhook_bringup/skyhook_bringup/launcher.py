@@ -36,8 +36,10 @@ from skyhook_bringup.rig_plan import (
     delay_model_overrides,
     load_parameters,
     plan_rig,
+    realtime_overrides,
 )
 from skyhook_common.delay_models import MODEL_NAMES
+from skyhook_common.realtime import RT_THREADS
 from skyhook_common.topics import PLANT_STATE as PLANT_STATE_TOPIC
 
 READY_TIMEOUT_S = 60.0
@@ -168,6 +170,15 @@ def parse_args(argv):
     parser.add_argument('--controller-restarts', type=int, default=0, metavar='N',
                         help='restart a controller that dies during the run, up to N times (HIL: the plant '
                              'damps on its fail-safe meanwhile); default 0: a dead node ends the run')
+    parser.add_argument('--rt-priority', type=int, default=None, metavar='P',
+                        help='run the loop (road, plant, controller) under SCHED_FIFO priority P (1-99; the '
+                             'recorder and analysis stay at normal priority); falls back with a warning where not '
+                             'permitted. Default: the config\'s rt_priority (0, normal scheduling)')
+    parser.add_argument('--rt-cpus', default='', metavar='LIST',
+                        help='pin the loop nodes to these CPUs, e.g. 1 or 0-1 (with --rt-priority)')
+    parser.add_argument('--rt-threads', choices=RT_THREADS, default='loop',
+                        help='with --rt-priority: loop: each loop node\'s loop thread; process: all its threads, '
+                             'the middleware\'s included')
     parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE:NAME=VALUE',
                         help='override one parameter, e.g. -p plant:passive_zeta=0.3 (repeatable)')
     return parser.parse_args(argv)
@@ -216,6 +227,9 @@ def run(args, stops: StopRequests) -> int:
         overrides.setdefault('road', {}).update({'profile': 'stepped_sine', 'stepped_sine.freqs_hz': args.freqs_hz})
     if args.dwell_s:
         overrides.setdefault('road', {})['stepped_sine.dwell_s'] = [args.dwell_s]
+    if args.rt_priority is not None or args.rt_cpus:
+        for node, values in realtime_overrides(args.rt_priority or 0, args.rt_cpus, args.rt_threads).items():
+            overrides.setdefault(node, {}).update(values)
     for text in args.param:
         node, name, value = _parse_override(text)
         overrides.setdefault(node, {})[name] = value

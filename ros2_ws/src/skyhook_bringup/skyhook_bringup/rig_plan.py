@@ -52,6 +52,8 @@ CONTROLLER = NodeSpec('skyhook_controller', 'controller_node', 'controller')
 RECORDER = NodeSpec('skyhook_recording', 'recorder_node', 'recorder')
 ANALYSIS = NodeSpec('skyhook_analysis', 'analysis_node', 'analysis')
 OBSERVERS = (RECORDER, ANALYSIS)
+#: the nodes of the closed loop: the ones --rt-priority puts under SCHED_FIFO (observers stay normal)
+LOOP_NODES = (ROAD, PLANT, CONTROLLER)
 # --observer-transport udp: Fast DDS's own switch, for the observers' processes only; the
 # loop (road, plant, controller) keeps the default shared-memory transport among itself.
 OBSERVER_TRANSPORT_ENV = {'default': {}, 'udp': {'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'}}
@@ -188,6 +190,12 @@ def road_duration_s(road_params: dict) -> float:
     """Length of the configured road, s (from the same profile classes the road node uses)."""
     from skyhook_plant.road import profile_from_parameters
     return profile_from_parameters(road_params).duration_s
+
+
+def realtime_overrides(priority: int, cpus: str = '', threads: str = 'loop') -> dict:
+    """The loop nodes' rt_* parameters for the launcher's --rt-priority, --rt-cpus and --rt-threads."""
+    values = {'rt_priority': priority, 'rt_threads': threads} | ({'rt_cpus': cpus} if cpus else {})
+    return {spec.name: dict(values) for spec in LOOP_NODES}
 
 
 def delay_model_overrides(delay_model: str) -> dict:

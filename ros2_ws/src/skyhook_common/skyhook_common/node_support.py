@@ -14,12 +14,14 @@ from rcl_interfaces.msg import ParameterEvent
 from rclpy.duration import Duration
 from rclpy.qos import qos_profile_parameter_events
 from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import TimeReference
 
 from skyhook_common.errors import EXIT_BAD_PARAMETER, EXIT_RUNTIME_FAILURE, ParameterError
 from skyhook_common.parameter_names import check_given_parameters, own_parameter_names
+from skyhook_common.realtime import RealtimeOutcome, RealtimeRequest, apply_realtime, rt_throttling
 from skyhook_common.ros import given_parameters
 from skyhook_common.stamps import set_stamp
-from skyhook_common.topics import DIAGNOSTICS
+from skyhook_common.topics import DIAGNOSTICS, OBSERVER_PROGRESS
 
 #: the command line rclpy was initialized with (init_ros), whose ROS arguments gave the parameters
 _ros_argv: list[str] | None = None
@@ -86,6 +88,33 @@ class ParameterAnnouncer:
         self.publisher.publish(event)
 
 
+class ProgressReporter:
+    """An observer's progress for the plant's back-pressure (/rig/observer_progress).
+
+    `report(stamp_ns)` with the newest /plant/state the observer has taken: sent at most
+    every `period_s`, and a report held back by that limit goes out at a later call even
+    if nothing new came (a plant holding for this observer must learn it has caught up).
+    """
+
+    def __init__(self, node, period_s: float = 0.02):
+        self._pub = node.create_publisher(TimeReference, OBSERVER_PROGRESS, 10)
+        self._msg = TimeReference(source=node.get_name())
+        self._period_s = period_s
+        self._sent_ns = None
+        self._next_s = 0.0
+
+    def report(self, stamp_ns: int | None) -> None:
+        if stamp_ns is None or stamp_ns == self._sent_ns:
+            return
+        now = time.monotonic()
+        if now < self._next_s:
+            return
+        set_stamp(self._msg.header.stamp, stamp_ns)
+        self._msg.time_ref = self._msg.header.stamp
+        self._pub.publish(self._msg)
+        self._sent_ns, self._next_s = stamp_ns, now + self._period_s
+
+
 class PeerWatch:
     """Tells a node that the peer it follows (the plant, its clock) has gone after a run.
 
@@ -133,6 +162,20 @@ def flush_publishers(publishers, timeout_s: float = 5.0, logger=None) -> list[st
         logger.warning(f'exit: readers of {", ".join(unacknowledged)} did not acknowledge everything within '
                        f'{timeout_s:g} s; they may miss the last messages')
     return unacknowledged
+
+
+def enter_realtime(node, request: RealtimeRequest) -> RealtimeOutcome:
+    """Give the calling (loop) thread the scheduling `request` asks for, and log what it got.
+
+    Called from the loop thread once the node is built. What was not permitted is one
+    warning line (what is missing, how to grant it); the run goes on at normal priority.
+    """
+    outcome = apply_realtime(request)
+    if outcome.warning:
+        node.get_logger().warning(outcome.warning)
+    elif request.requested:
+        node.get_logger().info(f'loop runs with {outcome.describe()} (kernel RT throttling: {rt_throttling()})')
+    return outcome
 
 
 def run_node(node_factory, args=None, startup_errors=(), runtime_errors=(),

@@ -15,6 +15,9 @@ DIAGNOSTICS = '/diagnostics'            # diagnostic_msgs/DiagnosticArray
 ANALYSIS_TRANSMISSIBILITY = '/analysis/transmissibility'
 ANALYSIS_RIDE = '/analysis/ride'        # sensor_msgs/JointState: name RIDE_FIELDS, position = values
 RIG_CONFIGURATION = '/analysis/rig_configuration'  # std_msgs/String: JSON of the nodes' parameters (transient local)
+# sensor_msgs/TimeReference from each observer: header.stamp = the newest /plant/state it has handled, source = its
+# node name; the lockstep plant's back-pressure (observer_progress.py)
+OBSERVER_PROGRESS = '/rig/observer_progress'
 
 ROAD_JOINTS = ('road',)
 STATE_JOINTS = ('wheel', 'body')

@@ -32,9 +32,11 @@ from skyhook_common.node_support import (
     DiagnosticsPublisher,
     ParameterAnnouncer,
     PeerWatch,
+    enter_realtime,
     refuse_unknown_parameters,
     run_node,
 )
+from skyhook_common.realtime import RealtimeOutcome, RealtimeRequest
 from skyhook_common.ros import (
     DirectReader,
     ServiceResponder,
@@ -85,6 +87,8 @@ class ControllerNode(Node):
         self.command_match_timeout_s = p['command_match_timeout_s']
         self.first_command_of_run = True
         diagnostics_period_s = p['diagnostics_period_s']
+        self.realtime_request = RealtimeRequest.from_parameters(p)
+        self.realtime = RealtimeOutcome()
         self.compensation = CompensationConfig.from_parameters(p)
         self.core = ControllerCore(self.law, self.vehicle, self.delay, p['restart_jump_back_s'], self.compensation)
         # the plant's grid: a state stamped elsewhere is rejected without displacing the run's own
@@ -125,6 +129,7 @@ class ControllerNode(Node):
 
     def run(self) -> int:
         """Answer states until SIGINT/SIGTERM; exit status 0."""
+        self.realtime = enter_realtime(self, self.realtime_request)
         take = self.reader.take
         sub = self.state_sub
         wait = self.reader.wait
@@ -318,7 +323,7 @@ class ControllerNode(Node):
             ('state_age_last_s', repr(self.age_last_s)),
             ('state_age_max_s', repr(self.age_max_s)),
         ]
-        return values + self.rejects.as_key_values()
+        return values + self.realtime.status_values() + self.rejects.as_key_values()
 
     def publish_diagnostics(self) -> None:
         level, message = OK, f'{self.sent} commands'

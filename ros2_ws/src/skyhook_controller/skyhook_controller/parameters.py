@@ -11,6 +11,7 @@ from importlib.metadata import entry_points
 
 from skyhook_common.errors import ParameterError
 from skyhook_common.parameters import Parameter, ParameterSpec
+from skyhook_common.realtime import RT_PARAMETERS
 from skyhook_common.topics import CLOCK, DAMPER_COMMAND, PLANT_STATE
 from skyhook_common.vehicle import VEHICLE_PARAMETERS
 
@@ -64,6 +65,7 @@ CONTROLLER = ParameterSpec('controller', [
               'after a run (0 = never)', 's', **NON_NEGATIVE),
     Parameter('plant_silent_timeout_s', 10.0, 'exit (code 0) after a run when no state came for this long: a killed '
               'plant stays discovered until its DDS lease expires (0 = never)', 's', **NON_NEGATIVE),
+    *RT_PARAMETERS,
 ])
 
 

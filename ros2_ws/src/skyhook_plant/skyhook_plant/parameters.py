@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from skyhook_common.parameters import Parameter, ParameterSpec, dataclass_parameters
-from skyhook_common.topics import CLOCK, PLANT_SIGNALS, PLANT_STATE, ROAD_PROFILE
+from skyhook_common.realtime import RT_PARAMETERS
+from skyhook_common.topics import CLOCK, OBSERVER_PROGRESS, PLANT_SIGNALS, PLANT_STATE, RIG_QOS_DEPTH, ROAD_PROFILE
 from skyhook_common.vehicle import VEHICLE_PARAMETERS
 
 from .plant_core import DAMPER_MODES
@@ -51,6 +52,14 @@ PLANT = ParameterSpec('plant', [
     Parameter('initial_state', (0.0, 0.0, 0.0, 0.0), "initial [x1 m, x1' m/s, x2 m, x2' m/s]",
               checked_by='4 finite numbers'),
     Parameter('summary_file', '', 'write a JSON run summary here at exit ("" = none)'),
+    Parameter('history_depth', RIG_QOS_DEPTH, f'history of the {PLANT_STATE}, {PLANT_SIGNALS} and {CLOCK} writers: '
+              'how many messages a reader may fall behind before it loses one', minimum=1),
+    Parameter('observer_max_lag_s', 10.0, 'back-pressure, by the observers\' ' + OBSERVER_PROGRESS + ' reports. '
+              'lockstep: hold while the slowest observer is more than this sim time behind; realtime: report '
+              'it (0 = off; at most half of history_depth periods, less is used)', 's', **NON_NEGATIVE),
+    Parameter('observer_stall_timeout_s', 30.0, 'stop waiting for an observer that reported no progress for this '
+              'wall time (it may have died; counted as a stall)', 's', **POSITIVE),
+    *RT_PARAMETERS,
 ])
 
 PROFILE_DESCRIPTIONS = {
@@ -86,4 +95,5 @@ ROAD = ParameterSpec('road', [
     Parameter('startup_timeout_s', 30.0, 'wall time to wait for subscribers', 's', **POSITIVE),
     Parameter('clock_silent_timeout_s', 10.0, f'exit (code 0) when {CLOCK} has not advanced for this long during a '
               'run (0 = never)', 's', **NON_NEGATIVE),
+    *RT_PARAMETERS,
 ])

@@ -21,6 +21,7 @@ from .timing import LatenessHistogram
 
 POLL_S = 0.05  # longest blocking wait, so a stop signal is seen promptly
 HOUSEKEEPING_MASK = 255  # transport housekeeping every 256 steps, not every step
+SPIN_S = 0.0003  # realtime: the last part of each wait spent spinning (sleep overshoots at normal priority)
 
 
 class PlantTransport(Protocol):
@@ -55,10 +56,24 @@ class PlantTransport(Protocol):
 
     def report(self, event: str, t_ns: int) -> None:
         """Say what happened: 'resend', 'first_fallback' (no answer to the first state),
-        'fallback', 'resumed' or 'road_timeout'."""
+        'fallback', 'resumed', 'road_timeout', 'observer_hold', 'observer_lagging' or
+        'observer_caught_up'."""
 
     def housekeeping(self) -> None:
         """Periodic work of the surroundings (services, diagnostics)."""
+
+
+class ObserverWatch(Protocol):
+    """The observers' progress (observer_progress.py), as the plant's surroundings receive it."""
+
+    def refresh(self) -> None:
+        """Take the progress reports that have arrived."""
+
+    def slowest(self, t_ns: int) -> tuple[str, int] | None:
+        """(name, lag in ns behind t_ns) of the slowest observer waited for, or None."""
+
+    def wait(self, timeout_s: float) -> None:
+        """Block until a progress report may have arrived, timeout_s at most."""
 
 
 class PlantLoop:
@@ -76,6 +91,14 @@ class PlantLoop:
             command's limit defaults to command_timeout_s.
         stop_on_command_timeout: exit with code 3 instead of carrying on in fail-safe.
         rate_factor, realtime_wait_fraction: realtime pacing.
+        observers, observer_max_lag_s: back-pressure (ObserverWatch; None = none). Lockstep:
+            every 256 steps, hold while the slowest observer is more than the bound behind;
+            realtime: report when it is ('observer_lagging', 'observer_caught_up').
+
+    Attributes:
+        spin_s: realtime: how much of each wait for the step's deadline is spent spinning;
+            0 at SCHED_FIFO priority, where the sleep itself is precise and a spinning
+            loop would starve the rest of the machine.
     """
 
     def __init__(self, core: PlantCore, transport: PlantTransport, stop, *, needs_command: bool = True,
@@ -83,7 +106,8 @@ class PlantLoop:
                  first_command_timeout_s: float | None = None, command_resend_s: float = 0.0,
                  road_timeout_s: float = 10.0,
                  stop_on_command_timeout: bool = False, rate_factor: float = 1.0,
-                 realtime_wait_fraction: float = 0.5, road: RoadSampleBuffer | None = None):
+                 realtime_wait_fraction: float = 0.5, road: RoadSampleBuffer | None = None,
+                 observers: ObserverWatch | None = None, observer_max_lag_s: float = 0.0):
         self.core = core
         self.road = road if road is not None else RoadSampleBuffer()
         self._transport = transport
@@ -99,15 +123,21 @@ class PlantLoop:
         self._stop_on_command_timeout = stop_on_command_timeout
         self._rate_factor = rate_factor
         self._realtime_wait_fraction = realtime_wait_fraction
+        self._observers = observers if observer_max_lag_s > 0 else None
+        self._observer_max_lag_ns = round(observer_max_lag_s * 1e9)
+        self.observer_lag: tuple[str, int] | None = None     # the slowest observer at the last look
+        self.observer_hold_s = 0.0                          # wall time held for observers
+        self.observer_lagging = False
         self.fallback = False
         self._controller_seen_in_fallback = False
         self.counts = {'command_timeouts': 0, 'stale_commands': 0, 'fallback_steps': 0, 'late_commands': 0,
                        'missing_commands': 0, 'overruns': 0, 'road_underruns': 0, 'state_resends': 0,
-                       'repeated_commands': 0}
+                       'repeated_commands': 0, 'observer_holds': 0, 'observer_lagging': 0}
         self._answered_ns = None         # stamp of the last command taken, None before the first
         self.jitter = LatenessHistogram()
         self.end_reason = ''
         self.last_clock_ns = 0
+        self.spin_s = SPIN_S
 
     # ---- the loops --------------------------------------------------------------
 
@@ -123,6 +153,8 @@ class PlantLoop:
                 self._publish_state(t_ns)
                 self.end_reason = 'duration reached'
                 return 0
+            if self._observers is not None and core.step_index & HOUSEKEEPING_MASK == 0:
+                self._hold_for_observers(t_ns)
             self._publish_state(t_ns)
             road_status = self._await_road(core.next_time_ns)
             if road_status is not None:
@@ -152,7 +184,7 @@ class PlantLoop:
         while not self._stop:
             t_ns = core.time_ns
             deadline = start + core.step_index * wall_period_s
-            self.jitter.add(_sleep_until(deadline))
+            self.jitter.add(_sleep_until(deadline, self.spin_s))
             if end_ns is not None and t_ns >= end_ns:
                 self._publish_state(t_ns)
                 self.end_reason = 'duration reached'
@@ -187,6 +219,8 @@ class PlantLoop:
             else:
                 hold = core.damper_hold(None, None)
             self._step(t_ns, hold, realtime=True)
+            if self._observers is not None and core.step_index & HOUSEKEEPING_MASK == 0:
+                self._watch_observers(t_ns)
             if time.monotonic() > deadline + wall_period_s:
                 self.counts['overruns'] += 1
         self.end_reason = f'stopped by {self._stop.signal_name}'
@@ -210,6 +244,37 @@ class PlantLoop:
         if with_clock:
             self.last_clock_ns = t_ns
         self._transport.publish_state(t_ns, self.core.state, with_clock)
+
+    # ---- observers (back-pressure) ------------------------------------------------
+
+    def _observers_behind(self, t_ns: int) -> bool:
+        watch = self._observers
+        watch.refresh()
+        self.observer_lag = watch.slowest(t_ns)
+        return self.observer_lag is not None and self.observer_lag[1] > self._observer_max_lag_ns
+
+    def _hold_for_observers(self, t_ns: int) -> None:
+        """Lockstep: wait while the slowest observer is more than the bound behind t_ns."""
+        if not self._observers_behind(t_ns):
+            return
+        self.counts['observer_holds'] += 1
+        self._transport.report('observer_hold', t_ns)
+        started = time.monotonic()
+        while not self._stop:
+            self._observers.wait(POLL_S)
+            if not self._observers_behind(t_ns):
+                break
+            self._transport.housekeeping()
+        self.observer_hold_s += time.monotonic() - started
+
+    def _watch_observers(self, t_ns: int) -> None:
+        """Realtime: say when the slowest observer falls more than the bound behind, and when it is back."""
+        behind = self._observers_behind(t_ns)
+        if behind != self.observer_lagging:
+            self.observer_lagging = behind
+            if behind:
+                self.counts['observer_lagging'] += 1
+            self._transport.report('observer_lagging' if behind else 'observer_caught_up', t_ns)
 
     # ---- road -------------------------------------------------------------------
 
@@ -336,11 +401,11 @@ class PlantLoop:
         self._transport.report('resumed', t_ns)
 
 
-def _sleep_until(deadline_s: float) -> float:
-    """Sleep, then spin for the last 0.3 ms; returns how late we woke up, s."""
+def _sleep_until(deadline_s: float, spin_s: float) -> float:
+    """Sleep, then spin for the last spin_s; returns how late we woke up, s."""
     remaining = deadline_s - time.monotonic()
-    if remaining > 0.0003:
-        time.sleep(remaining - 0.0003)
+    if remaining > spin_s:
+        time.sleep(remaining - spin_s)
     while (now := time.monotonic()) < deadline_s:
         pass
     return now - deadline_s

@@ -13,7 +13,7 @@ import time
 from rclpy.node import Node
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import JointState, TimeReference
 
 from skyhook_common.errors import EXIT_RUNTIME_FAILURE, ParameterError
 from skyhook_common.messages import RejectCounter
@@ -23,19 +23,22 @@ from skyhook_common.node_support import (
     WARN,
     DiagnosticsPublisher,
     ParameterAnnouncer,
+    enter_realtime,
     flush_publishers,
     refuse_unknown_parameters,
     run_node,
 )
+from skyhook_common.observer_progress import ObserverProgress
+from skyhook_common.realtime import RealtimeOutcome, RealtimeRequest
 from skyhook_common.ros import DirectReader, ServiceResponder, decode_joint_state, ignore, rig_qos, topic_wire
 from skyhook_common.sequence import OUT_OF_SEQUENCE, GridSequence
-from skyhook_common.stamps import set_stamp
-from skyhook_common.topics import CLOCK, DAMPER_COMMAND, PLANT_SIGNALS, PLANT_STATE, ROAD_PROFILE
+from skyhook_common.stamps import set_stamp, stamp_to_ns
+from skyhook_common.topics import CLOCK, DAMPER_COMMAND, OBSERVER_PROGRESS, PLANT_SIGNALS, PLANT_STATE, ROAD_PROFILE
 from skyhook_common.vehicle import vehicle_from
 from skyhook_common.wire import ClockWire
 from skyhook_plant.parameters import PLANT as PARAMETERS
 from skyhook_plant.plant_core import PlantConfig, PlantCore, RoadSampleBuffer
-from skyhook_plant.plant_loop import PlantLoop
+from skyhook_plant.plant_loop import HOUSEKEEPING_MASK, PlantLoop
 
 
 class PlantNode(Node):
@@ -69,6 +72,8 @@ class PlantNode(Node):
         if len(initial) != 4:
             raise ParameterError('initial_state', initial, 'must be 4 finite numbers [x1, v1, x2, v2]')
         self._summary_file = p['summary_file']
+        self._realtime_request = RealtimeRequest.from_parameters(p)
+        self._realtime = RealtimeOutcome()
 
         self._core = PlantCore(vehicle, config, initial)
         self._road = RoadSampleBuffer()
@@ -76,9 +81,14 @@ class PlantNode(Node):
         self._rejects = RejectCounter()
         self._needs_command = config.damper_mode != 'passive'
         qos = rig_qos()
-        self._clock_pub = self.create_publisher(Clock, CLOCK, qos)
-        self._state_pub = self.create_publisher(JointState, PLANT_STATE, qos)
-        self._signals_pub = self.create_publisher(JointState, PLANT_SIGNALS, qos)
+        history = rig_qos(p['history_depth'])
+        self._clock_pub = self.create_publisher(Clock, CLOCK, history)
+        self._state_pub = self.create_publisher(JointState, PLANT_STATE, history)
+        self._signals_pub = self.create_publisher(JointState, PLANT_SIGNALS, history)
+        # at most half the history behind, less the 256 steps between two looks at the observers
+        self._observer_max_lag_s = min(p['observer_max_lag_s'],
+                                       (p['history_depth'] // 2 - HOUSEKEEPING_MASK - 1) * config.period_s)
+        self._observers = _ObserverWatch(self, p['observer_stall_timeout_s'])
         self._road_sub = self.create_subscription(JointState, ROAD_PROFILE, ignore, qos, raw=True)
         self._command_sub = self.create_subscription(JointState, DAMPER_COMMAND, ignore, qos, raw=True)
         self._road_reader = DirectReader(self, [self._road_sub])
@@ -101,7 +111,8 @@ class PlantNode(Node):
             command_timeout_s=self._command_timeout_s, first_command_timeout_s=self._first_command_timeout_s,
             command_resend_s=self._command_resend_s,
             road_timeout_s=self._road_timeout_s, stop_on_command_timeout=self._on_command_timeout == 'stop',
-            rate_factor=p['rate_factor'], realtime_wait_fraction=p['realtime_command_wait'])
+            rate_factor=p['rate_factor'], realtime_wait_fraction=p['realtime_command_wait'],
+            observers=self._observers, observer_max_lag_s=max(0.0, self._observer_max_lag_s))
         self.get_logger().info(
             f'plant ready: mode={self._mode} damper_mode={config.damper_mode} h={config.period_s} s '
             f'substeps={config.substeps} c_min={vehicle.c_min:.3f} c_max={vehicle.c_max:.3f} N s/m')
@@ -118,6 +129,9 @@ class PlantNode(Node):
             self._finish(0, 0.0)
             return 0
         self._parameter_announcer.announce()      # for the analysis (see ParameterAnnouncer)
+        self._realtime = enter_realtime(self, self._realtime_request)
+        if self._realtime.fifo:
+            loop.spin_s = 0.0
         wall_start = time.monotonic()
         end_ns = round(self._duration_s * 1e9) if self._duration_s > 0 else None
         status = loop.run(end_ns, realtime=self._mode == 'realtime')
@@ -191,6 +205,18 @@ class PlantNode(Node):
             self._publish_diagnostics()
         elif event == 'resumed':
             logger.warning(f'damper commands are back at t = {t_ns * 1e-9:.6f} s: control resumed')
+        elif event == 'observer_hold':
+            name, lag_ns = self._loop.observer_lag
+            logger.info(f'holding at t = {t_ns * 1e-9:.6f} s: observer {name} is {lag_ns * 1e-9:.3f} s behind '
+                        f'(observer_max_lag_s = {self._observer_max_lag_s:g} s)')
+        elif event == 'observer_lagging':
+            name, lag_ns = self._loop.observer_lag
+            logger.warning(f'observer {name} is {lag_ns * 1e-9:.3f} s behind at t = {t_ns * 1e-9:.6f} s (more than '
+                           f'observer_max_lag_s = {self._observer_max_lag_s:g} s): it loses messages once '
+                           f'{self._state_pub.topic_name} is history_depth messages ahead of it')
+            self._publish_diagnostics()
+        elif event == 'observer_caught_up':
+            logger.info(f'the observers are within observer_max_lag_s again at t = {t_ns * 1e-9:.6f} s')
         elif event == 'road_timeout':
             logger.error(f'no road sample for t >= {t_ns * 1e-9:.6f} s within road_timeout_s = '
                          f'{self._road_timeout_s} s; stopping')
@@ -226,9 +252,14 @@ class PlantNode(Node):
             values += [('jitter_p50_s', f'{loop.jitter.percentile_s(50):.6f}'),
                        ('jitter_p99_s', f'{loop.jitter.percentile_s(99):.6f}'),
                        ('jitter_max_s', f'{loop.jitter.max_s:.6f}')]
+        lag = loop.observer_lag
+        values += [('slowest_observer', lag[0] if lag else 'none'),
+                   ('observer_lag_s', f'{lag[1] * 1e-9:.6f}' if lag else '0'),
+                   ('observer_hold_s', f'{loop.observer_hold_s:.3f}'),
+                   ('observers_stalled', ' '.join(self._observers.progress.stalled) or 'none')]
         values += [('clock_publishers', self.count_publishers(CLOCK)),
                    ('command_publishers', self._command_sub.get_publisher_count())]
-        return values + self._rejects.as_key_values()
+        return values + self._realtime.status_values() + self._rejects.as_key_values()
 
     def _publish_diagnostics(self) -> None:
         loop = self._loop
@@ -238,6 +269,9 @@ class PlantNode(Node):
             level, message = WARN, 'running; some input rejected or late'
         if (commands := self._command_sub.get_publisher_count()) > 1:
             level, message = WARN, f'{commands} publishers on {self._command_sub.topic_name}'
+        if loop.observer_lagging:
+            level, message = WARN, (f'observer {loop.observer_lag[0]} {loop.observer_lag[1] * 1e-9:.3f} s behind: '
+                                    'it may lose messages')
         if self.count_publishers(CLOCK) > 1:
             level, message = ERROR, f'another node publishes {self._clock_pub.topic_name}: two sim clocks'
         if loop.fallback:
@@ -255,7 +289,9 @@ class PlantNode(Node):
                    'wall_time_s': wall_s, 'steps_per_s': core.step_index / wall_s if wall_s > 0 else 0.0,
                    'mode': self._mode, 'damper_mode': core.config.damper_mode, **loop.counts,
                    'rejected': self._rejects.total, 'road_spacing_changes': self._road.spacing_changes,
-                   'fallback_active': loop.fallback}
+                   'fallback_active': loop.fallback, 'scheduling': self._realtime.describe(),
+                   'observer_hold_s': loop.observer_hold_s, 'observer_stalls': self._observers.progress.stalls,
+                   'observers': self._observers.progress.names}
         if loop.jitter.count:
             summary.update(jitter_p50_s=loop.jitter.percentile_s(50), jitter_p99_s=loop.jitter.percentile_s(99),
                            jitter_max_s=loop.jitter.max_s)
@@ -294,6 +330,26 @@ class PlantNode(Node):
                 return False
             time.sleep(0.02)
         return False
+
+
+class _ObserverWatch:
+    """The observers' /rig/observer_progress reports, for the loop's back-pressure (ObserverWatch)."""
+
+    def __init__(self, node: Node, stall_timeout_s: float):
+        self.progress = ObserverProgress(stall_timeout_s)
+        self._sub = node.create_subscription(TimeReference, OBSERVER_PROGRESS, ignore, 10)
+        self._reader = DirectReader(node, [self._sub])
+
+    def refresh(self) -> None:
+        now = time.monotonic()
+        while (report := self._reader.take(self._sub)) is not None:
+            self.progress.update(report.source, stamp_to_ns(report.header.stamp), now)
+
+    def slowest(self, t_ns: int):
+        return self.progress.slowest(t_ns, time.monotonic())
+
+    def wait(self, timeout_s: float) -> None:
+        self._reader.wait(timeout_s)
 
 
 def main(args=None):

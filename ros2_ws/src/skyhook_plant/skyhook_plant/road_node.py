@@ -22,10 +22,12 @@ from skyhook_common.node_support import (
     DiagnosticsPublisher,
     ParameterAnnouncer,
     PeerWatch,
+    enter_realtime,
     flush_publishers,
     refuse_unknown_parameters,
     run_node,
 )
+from skyhook_common.realtime import RealtimeRequest
 from skyhook_common.ros import (
     DirectReader,
     ServiceResponder,
@@ -65,6 +67,7 @@ class RoadNode(Node):
         self._preview_ns = round(p['preview_s'] * NS_PER_S)
         self._min_subscribers = p['min_subscribers']
         self._startup_timeout_s = p['startup_timeout_s']
+        self._realtime_request = RealtimeRequest.from_parameters(p)
         self._clock_watch = PeerWatch(2.0, p['clock_silent_timeout_s'])
         duration_s = self._profile.duration_s
         self._last_index = math.floor(duration_s * NS_PER_S / self._period_ns) if math.isfinite(duration_s) else None
@@ -102,6 +105,7 @@ class RoadNode(Node):
         # For the analysis, which reads the road's parameters when its service reply is lost
         # (see ParameterAnnouncer): announced before the first sample, so they come first.
         self._parameter_announcer.announce()
+        realtime = enter_realtime(self, self._realtime_request)
         self._publish_until(self._preview_ns)
         end_ns = None if self._last_index is None else self._last_index * self._period_ns
         clock = self._clock_watch
@@ -124,7 +128,7 @@ class RoadNode(Node):
             if self._diagnostics.due():
                 self._diagnostics.publish(OK, 'publishing', [
                     ('samples_published', self._next_index), ('clock_s', f'{self._clock_ns * 1e-9:.6f}'),
-                    ('profile', type(self._profile).__name__)], stamp=self._clock_ns)
+                    ('profile', type(self._profile).__name__), *realtime.status_values()], stamp=self._clock_ns)
         self._parameter_announcer.announce()
         flush_publishers([self._pub, self._parameter_announcer.publisher], logger=self.get_logger())
         self.get_logger().info(f'road done: {self._next_index} samples published')

@@ -38,7 +38,7 @@ LATCHED_TOPICS = (rig.RIG_CONFIGURATION,)
 TIMED_TOPICS = (rig.ROAD_PROFILE, rig.PLANT_STATE, rig.PLANT_SIGNALS, rig.DAMPER_COMMAND,
                 rig.ANALYSIS_TRANSMISSIBILITY, rig.ANALYSIS_RIDE)
 # Graph topics never recorded by discovery (ROS infrastructure).
-IGNORED_TOPICS = ('/rosout', '/parameter_events')
+IGNORED_TOPICS = ('/rosout', '/parameter_events', rig.OBSERVER_PROGRESS)
 # Follow mode: the followed /clock has gone once it has had no publisher for this long.
 CLOCK_GONE_TIMEOUT_S = 2.0
 

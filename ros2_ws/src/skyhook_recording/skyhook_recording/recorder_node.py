@@ -24,9 +24,10 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from skyhook_common.errors import EXIT_BAD_PARAMETER, EXIT_RUNTIME_FAILURE, ParameterError
-from skyhook_common.node_support import refuse_unknown_parameters, run_node
+from skyhook_common.node_support import ProgressReporter, refuse_unknown_parameters, run_node
 from skyhook_common.ros import DirectReader, ServiceResponder, drop_time_source_subscription
-from skyhook_recording import BagError, BagWriter, OfferedQos, message_type
+from skyhook_common.topics import PLANT_STATE
+from skyhook_recording import BagError, BagWriter, OfferedQos, leading_time_ns, message_type
 from skyhook_recording.config import (
     IGNORED_TOPICS,
     LATCHED_TOPICS,
@@ -117,6 +118,8 @@ class Recorder(Node):
         for name, msgtype in self.config.topics:
             self._subscribe(name, msgtype)
         self._last_graph_poll = 0.0
+        self.progress = ProgressReporter(self)
+        self.newest_state_ns: int | None = None    # the newest /plant/state written (for the plant's back-pressure)
         self._last_status = time.monotonic()
         self._last_status_count = 0
         self.failed: str | None = None
@@ -160,6 +163,7 @@ class Recorder(Node):
                 reader.wait(WAIT_TIMEOUT_S if self._ready else 0.01)
                 self._check_ready()
                 taken = self._record_round()
+                self.progress.report(self.newest_state_ns)
                 self._housekeeping()
                 if taken and self._ready:
                     time.sleep(BATCH_PERIOD_S)
@@ -210,7 +214,15 @@ class Recorder(Node):
                 topic.bag_id = self._add_to_bag(topic)
             self.gaps.see(topic.name, message.sequence, topic.single_publisher)
             self.writer.write(topic.bag_id, log_time_ns, message.data, message.source_ns, message.sequence)
+            if message.topic == PLANT_STATE:
+                self._note_state(message.data)
         return len(batch)
+
+    def _note_state(self, data: bytes) -> None:
+        try:
+            self.newest_state_ns = leading_time_ns(data)
+        except BagError:     # not a state: recorded as it came, no progress
+            pass
 
     def _add_to_bag(self, topic: _Topic) -> int:
         """Register the topic in the bag at its first message, with its publishers' QoS."""

@@ -109,6 +109,11 @@ CSV_COLUMNS = [*TRANSMISSIBILITY_FIELDS, 'replica_peak_ratio', 'replica_harmonic
                'harmonic_vs_offline', 'response_class', 'cut_short']
 
 
+#: the loop's nodes and the names of their diagnostics statuses
+LOOP_STATUS = {'plant': 'skyhook_plant: plant', 'controller': 'skyhook_controller: controller',
+               'road': 'skyhook_plant: road'}
+
+
 def run_warnings(node_status: dict) -> list[str]:
     """What made the run differ from the configured loop, from the nodes' last diagnostics."""
     plant = node_status.get('skyhook_plant: plant', {})
@@ -123,7 +128,21 @@ def run_warnings(node_status: dict) -> list[str]:
     rejected = sum(int(v) for k, v in plant.items() if k.startswith('rejected '))
     if rejected:
         warnings.append(f'the plant rejected {rejected} input messages')
+    refused: dict[str, list[str]] = {}     # one warning for the nodes that were refused alike
+    for node, status_name in LOOP_STATUS.items():
+        text = node_status.get(status_name, {}).get('rt_warning', 'none')
+        if text != 'none':
+            refused.setdefault(text, []).append(node)
+    warnings += [f'{", ".join(nodes)}: {text}' for text, nodes in refused.items()]
     return warnings
+
+
+def scheduling_line(node_status: dict) -> str:
+    """How the loop's nodes were scheduled, from their diagnostics ('' if none said)."""
+    parts = [f'{node} {node_status[name]["scheduling"]}' for node, name in LOOP_STATUS.items()
+             if 'scheduling' in node_status.get(name, {})]
+    return ('Scheduling of the loop: ' + '; '.join(parts) + '; recorder and analysis at normal priority.'
+            if parts else '')
 
 
 def write_report(out: Path, config: RigConfiguration, results, ride, delay, settings, offline_reference=True,
@@ -141,7 +160,7 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
         offline_reference: also run the offline references (replica, DDE, control rates).
         received, rejected: message counts per topic, rejected messages.
         repeated: messages per topic that came again unchanged (same stamp and values) and were skipped.
-        node_status: the plant's and controller's last diagnostics {status name: {key: value}}.
+        node_status: the loop nodes' (plant, controller, road) last diagnostics {status name: {key: value}}.
         control_rate_divisors: the control-rate study's divisors of h (empty: no study).
         extent: the planned run against the one that took place (a run cut short is
             reported at the top, a dwell it ended inside is not steady, dwells never run
@@ -208,6 +227,8 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
     lines = ['# skyhook rig: live analysis', '', f'**{label}**', '']
     lines += [f'**Warning:** {w}.' for w in warnings] + ([''] if warnings else [])
     lines += _configuration_lines(config, delay)
+    scheduling = scheduling_line(node_status or {})
+    lines += ['', scheduling] if scheduling else []
     lines += ['', '![transmissibility](transmissibility.png)', '',
               f'Transmissibility |x2| / b of each dwell the analysis found in the road signal, measured over its '
               f'last {settings.window_s:g} s of whole cycles once steady (body amplitude changing by less than '
