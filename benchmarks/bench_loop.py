@@ -9,9 +9,13 @@ medians reported, because other load on the machine changes between runs):
   3. the closed loop: road, plant (lockstep, 2 RK4 sub-steps) and controller (on-off
      skyhook, tau = 0.01 s, the paper's delay model) as processes; the plant's run summary
      gives its steps/s.
-Prints the figures and the ratio loop / ping-pong.
+Prints the figures and the ratio loop / ping-pong. With --rt-priority P, every round also
+runs both at SCHED_FIFO P (the ping-pong's two processes, and road, plant and controller),
+so normal and real-time scheduling are compared in the same run; --load N keeps N
+CPU-bound processes busy beside it.
 
     source scripts/env.sh && python benchmarks/bench_loop.py [--repeats 3] [--plant clock_every_n=10]
+    python benchmarks/bench_loop.py --rt-priority 50 --load 2
 """
 
 from __future__ import annotations
@@ -31,7 +35,16 @@ from pathlib import Path
 PING, PONG = '/bench/ping', '/bench/pong'
 
 
-def _pong(mode: str) -> None:
+def _realtime(priority: int):
+    """This thread at SCHED_FIFO `priority` (0: leave it); SystemExit if not permitted."""
+    from skyhook_common.realtime import RealtimeRequest, apply_realtime
+    if priority:
+        outcome = apply_realtime(RealtimeRequest(priority=priority, lock_memory=False))
+        if outcome.warning:
+            raise SystemExit(outcome.warning)
+
+
+def _pong(mode: str, priority: int = 0) -> None:
     """Child: answer every ping with a pong carrying its stamp, until SIGINT/SIGTERM."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -45,6 +58,7 @@ def _pong(mode: str) -> None:
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
     node = rclpy.create_node('bench_pong')
+    _realtime(priority)
     pub = node.create_publisher(JointState, PONG, rig_qos())
     reply = JointState(name=['suspension_damper'], effort=[0.0], velocity=[0.0])
 
@@ -71,15 +85,15 @@ def _pong(mode: str) -> None:
     rclpy.shutdown()
 
 
-def ping_pong(mode: str, round_trips: int) -> float:
-    """Round trips/s between this process (raw wait set) and a pong child of `mode`."""
+def ping_pong(mode: str, round_trips: int, priority: int = 0) -> float:
+    """Round trips/s between this process (raw wait set) and a pong child of `mode`, both at `priority`."""
     import rclpy
     from sensor_msgs.msg import JointState
 
     from skyhook_common.ros import DirectReader, ignore, rig_qos
     from skyhook_common.stamps import set_stamp, stamp_to_ns
 
-    child = subprocess.Popen([sys.executable, __file__, '--pong', mode])
+    child = subprocess.Popen([sys.executable, __file__, '--pong', mode, '--pong-priority', str(priority)])
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node('bench_ping', context=context)
@@ -96,6 +110,7 @@ def ping_pong(mode: str, round_trips: int) -> float:
         msg = JointState(name=['wheel', 'body'], position=[0.0, 0.0], velocity=[0.0, 0.0])
         warmup = min(500, round_trips)
         start = 0.0
+        _realtime(priority)
         for k in range(warmup + round_trips):
             if k == warmup:
                 start = time.perf_counter()
@@ -109,14 +124,15 @@ def ping_pong(mode: str, round_trips: int) -> float:
                     reader.wait(1.0)
         return round_trips / (time.perf_counter() - start)
     finally:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
         node.destroy_node()
         rclpy.shutdown(context=context)
         child.terminate()
         child.wait(10)
 
 
-def closed_loop(steps: int, logs: Path, plant_params: dict) -> dict:
-    """Run road + plant + controller in lockstep for `steps` steps; the plant's summary."""
+def closed_loop(steps: int, logs: Path, plant_params: dict, priority: int = 0) -> dict:
+    """Run road + plant + controller in lockstep for `steps` steps (loop threads at `priority`); the plant's summary."""
     from skyhook_bringup.node_processes import NodeProcess, wait_all
 
     summary = logs / 'plant_summary.json'
@@ -124,12 +140,13 @@ def closed_loop(steps: int, logs: Path, plant_params: dict) -> dict:
     procs = [
         NodeProcess('skyhook_controller', 'controller_node', logs / 'controller.log',
                     {'law': 'skyhook_on_off', 'tau_s': 0.01, 'delay_applies_to': 'relative_velocity',
-                     'use_sim_time': True}),
+                     'use_sim_time': True, 'rt_priority': priority}),
         NodeProcess('skyhook_plant', 'road_node', logs / 'road.log',
-                    {'profile': 'harmonic', 'harmonic.freq_hz': 1.3, 'harmonic.amplitude_m': 0.01}),
+                    {'profile': 'harmonic', 'harmonic.freq_hz': 1.3, 'harmonic.amplitude_m': 0.01,
+                     'rt_priority': priority}),
         NodeProcess('skyhook_plant', 'plant_node', logs / 'plant.log',
                     {'duration_s': duration_s, 'damper_mode': 'force', 'summary_file': str(summary),
-                     **plant_params}),
+                     'rt_priority': priority, **plant_params}),
     ]
     try:
         if not wait_all(procs[2:], timeout_s=60.0 + steps / 200.0):
@@ -175,14 +192,26 @@ def main() -> int:
     parser.add_argument('--repeats', type=int, default=3, help='interleaved ping-pong/loop runs (default 3)')
     parser.add_argument('--plant', action='append', default=[], metavar='NAME=VALUE',
                         help='extra plant parameter, e.g. clock_every_n=10 (repeatable)')
+    parser.add_argument('--rt-priority', type=int, default=0, metavar='P',
+                        help='also run every round at SCHED_FIFO P (default 0: normal scheduling only)')
+    parser.add_argument('--load', type=int, default=0, metavar='N',
+                        help='N CPU-bound processes beside the benchmark while it runs (default 0)')
     parser.add_argument('--pong', choices=('wait_set', 'executor'), help=argparse.SUPPRESS)
+    parser.add_argument('--pong-priority', type=int, default=0, help=argparse.SUPPRESS)
     args = parser.parse_args()
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     if args.pong:
-        _pong(args.pong)
+        _pong(args.pong, args.pong_priority)
         return 0
     _domain_lock = use_private_domain()  # noqa: F841 - held while the benchmark runs
-    print(f'machine: {machine()}; load average before: {os.getloadavg()[0]:.2f}')
+    from cpu_load import CpuLoad
+    with CpuLoad(args.load, max_s=3600):
+        print(f'machine: {machine()}; {CpuLoad(args.load).describe()}; load average before: '
+              f'{os.getloadavg()[0]:.2f}')
+        return _measure(args)
+
+
+def _measure(args) -> int:
     plant_params = {}
     for item in args.plant:
         name, _, value = item.partition('=')
@@ -190,18 +219,33 @@ def main() -> int:
     extra = ' '.join(args.plant) or 'plant defaults'
     spin = ping_pong('executor', args.round_trips)
     print(f'ping-pong, executor spin_once pong: {spin:8.0f} round trips/s')
-    raws, loops = [], []
+    priorities = [0] + ([args.rt_priority] if args.rt_priority else [])
+    raws = {p: [] for p in priorities}
+    loops = {p: [] for p in priorities}
     for repeat in range(args.repeats):     # interleaved: the machine's load changes between runs
-        raws.append(ping_pong('wait_set', args.round_trips))
-        with tempfile.TemporaryDirectory(prefix='skyhook-bench-') as logs:
-            loops.append(closed_loop(args.steps, Path(logs), plant_params)['steps_per_s'])
-        print(f'run {repeat + 1}: bare ping-pong (raw wait sets) {raws[-1]:6.0f} round trips/s, '
-              f'closed loop ({extra}) {loops[-1]:6.0f} steps/s, ratio {loops[-1] / raws[-1]:.0%}')
-    raw, loop = statistics.median(raws), statistics.median(loops)
-    print(f'median of {args.repeats}: bare ping-pong {raw:.0f} round trips/s, closed loop {loop:.0f} steps/s, '
-          f'loop / ping-pong {loop / raw:.0%} (target >= 70 % and >= 2000 steps/s)')
-    print(f'load average after: {os.getloadavg()[0]:.2f}')
+        for p in priorities:
+            raws[p].append(ping_pong('wait_set', args.round_trips, p))
+            with tempfile.TemporaryDirectory(prefix='skyhook-bench-') as logs:
+                loops[p].append(closed_loop(args.steps, Path(logs), plant_params, p)['steps_per_s'])
+            print(f'run {repeat + 1}, {_scheduling(p)}: bare ping-pong (raw wait sets) {raws[p][-1]:6.0f} round '
+                  f'trips/s, closed loop ({extra}) {loops[p][-1]:6.0f} steps/s, ratio '
+                  f'{loops[p][-1] / raws[p][-1]:.0%}')
+    print(f'\nmedians of {args.repeats} rounds (target: loop / ping-pong >= 70 % and >= 2000 steps/s)\n')
+    print('| scheduling | bare ping-pong (round trips/s) | closed loop (steps/s) | loop / ping-pong |'
+          + (' loop / normal loop |' if len(priorities) > 1 else ''))
+    print('|---|---:|---:|---:|' + ('---:|' if len(priorities) > 1 else ''))
+    for p in priorities:
+        raw, loop = statistics.median(raws[p]), statistics.median(loops[p])
+        row = f'| {_scheduling(p)} | {raw:,.0f} | {loop:,.0f} | {loop / raw:.0%} |'
+        if len(priorities) > 1:
+            row += f' {loop / statistics.median(loops[0]):.2f}x |'
+        print(row)
+    print(f'\nload average after: {os.getloadavg()[0]:.2f}')
     return 0
+
+
+def _scheduling(priority: int) -> str:
+    return f'SCHED_FIFO {priority}' if priority else 'normal scheduling'
 
 
 if __name__ == '__main__':

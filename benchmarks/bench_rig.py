@@ -51,8 +51,12 @@ CPU_WINDOW = (0.4, 0.9)   # the part of the plant's life whose CPU use --cpu rep
 
 def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'default',
             sampler: ThreadCpuSampler | None = None, clock_every_n: int = 1,
-            road_sample_period_s: float = 0.001) -> dict:
+            road_sample_period_s: float = 0.001, rt_priority: int = 0) -> dict:
     """Run the loop with the given observers for `steps` steps; the plant's summary plus counts.
+
+    `rt_priority`: the loop nodes' (road, plant, controller) SCHED_FIFO priority; the
+    observers stay at normal priority. With the recorder, 'bag' says whether the bag holds
+    every message of every per-step topic.
 
     With a sampler, every node process is watched and the result has 'cpu_us_per_step':
     {process: {thread class: CPU us per step}} over CPU_WINDOW of the plant's life.
@@ -83,7 +87,7 @@ def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'def
         procs.append(analysis)
     procs.append(NodeProcess('skyhook_controller', 'controller_node', logs / 'controller.log',
                              {'law': 'skyhook_on_off', 'tau_s': 0.01, 'delay_applies_to': 'relative_velocity',
-                              'use_sim_time': True, **readers['controller']}))
+                              'use_sim_time': True, 'rt_priority': rt_priority, **readers['controller']}))
     if recorder is not None:
         deadline = time.monotonic() + 60.0
         while not ready.exists():
@@ -96,10 +100,10 @@ def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'def
         NodeProcess('skyhook_plant', 'road_node', logs / 'road.log',
                     {'profile': 'stepped_sine', 'stepped_sine.freqs_hz': FREQS_HZ,
                      'stepped_sine.dwell_s': [duration_s / len(FREQS_HZ)], 'sample_period_s': road_sample_period_s,
-                     **readers['road']}),
+                     'rt_priority': rt_priority, **readers['road']}),
         NodeProcess('skyhook_plant', 'plant_node', logs / 'plant.log',
                     {'duration_s': duration_s, 'damper_mode': 'force', 'summary_file': str(summary),
-                     'clock_every_n': clock_every_n, **readers['plant']}),
+                     'clock_every_n': clock_every_n, 'rt_priority': rt_priority, **readers['plant']}),
     ]
     plant = procs[-1]
     for proc in procs if sampler is not None else ():
@@ -120,6 +124,9 @@ def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'def
     if recorder is not None:
         closed = [line for line in recorder.log_text().splitlines() if 'closed:' in line]
         result['recorder'] = _per_step_counts(closed[-1]) if closed else 'no close line'
+        road_done = re.search(r'road done: (\d+) samples published', procs[-2].log_text())
+        result['bag'] = _bag_completeness(closed[-1] if closed else '', result['steps'], clock_every_n,
+                                          int(road_done.group(1)) if road_done else -1)
     if analysis is not None:
         done = [line for line in analysis.log_text().splitlines() if 'analysis done' in line]
         result['analysis'] = done[-1].split('analysis done', 1)[1].strip() if done else 'no done line'
@@ -162,6 +169,18 @@ def _per_step_counts(closed_line: str) -> str:
             + f'; {lost.group(1) if lost else "?"} lost')
 
 
+def _bag_completeness(closed_line: str, steps: int, clock_every_n: int, road_samples: int) -> str:
+    """'complete' if the bag has every message of every per-step topic, else what is missing."""
+    counts = {t: int(n) for t, n in re.findall(r'(/[\w/]+) (\d+)', closed_line)}
+    lost = re.search(r'; (\d+) lost', closed_line)
+    expected = {'/plant/state': steps + 1, '/plant/signals': steps, '/clock': steps // clock_every_n + 1,
+                '/road/profile': road_samples, '/damper/command': steps + 1}
+    short = [f'{t} {counts.get(t, 0)} of {n}' for t, n in expected.items() if counts.get(t, 0) != n]
+    if not lost or lost.group(1) != '0':
+        short.append(f'{lost.group(1) if lost else "?"} lost')
+    return 'complete' if not short else 'INCOMPLETE: ' + ', '.join(short)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--steps', type=int, default=20000, help='lockstep steps per run (default 20000)')
@@ -174,6 +193,9 @@ def main() -> int:
                         help='also run the full rig with /clock every N-th step (the main job\'s setting)')
     parser.add_argument('--road-sample-period-s', type=float, default=0.001, metavar='S',
                         help='with --clock-every-n: that variant\'s road sample spacing too (default 0.001)')
+    parser.add_argument('--rt-priority', type=int, default=0, metavar='P',
+                        help='also run the loop and the full rig with the loop nodes at SCHED_FIFO P (observers '
+                             'at normal priority)')
     parser.add_argument('--cpu', action='store_true',
                         help='print the CPU time per step of each node process and thread class')
     args = parser.parse_args()
@@ -190,6 +212,10 @@ def main() -> int:
             f', road every {args.road_sample_period_s * 1e3:g} ms' if args.road_sample_period_s != 0.001 else '')
         variants[name] = (OBSERVERS, 'default', {'clock_every_n': args.clock_every_n,
                                                  'road_sample_period_s': args.road_sample_period_s})
+    if args.rt_priority:
+        variants[f'closed loop, FIFO {args.rt_priority}'] = ((), 'default', {'rt_priority': args.rt_priority})
+        variants[f'full rig, loop at FIFO {args.rt_priority}'] = (OBSERVERS, 'default',
+                                                                 {'rt_priority': args.rt_priority})
     rates = {name: [] for name in variants}
     cpu = {name: [] for name in variants}
     for repeat in range(args.repeats):      # interleaved: the machine's load changes between runs
@@ -207,19 +233,28 @@ def main() -> int:
             steals.append(f'{result["steal"]:.0%}')
             if name == 'full rig':
                 notes = f'; recorder: {result["recorder"]}; analysis: {result["analysis"]}'
+            if 'bag' in result:
+                notes += f'; {name}: bag {result["bag"]}'
         loop = rates['closed loop'][-1]
         print(f'run {repeat + 1}: ' + ', '.join(f'{name} {r[-1]:6.0f} steps/s ({r[-1] / loop:.0%})'
                                                 for name, r in rates.items())
               + f'; steal {" / ".join(steals)}' + notes)
-    loops = rates['closed loop']
-    loop = statistics.median(loops)
     for name, values in rates.items():
-        if name == 'closed loop':
+        if name.startswith('closed loop'):
             continue
+        # each full rig against the closed loop of its own scheduling
+        reference = f'closed loop, FIFO {args.rt_priority}' if 'FIFO' in name else 'closed loop'
+        loops = rates[reference]
+        loop = statistics.median(loops)
         paired = statistics.median(v / ref for v, ref in zip(values, loops))
-        print(f'median of {args.repeats}: {name} {statistics.median(values):.0f} steps/s against the closed loop\'s '
+        print(f'median of {args.repeats}: {name} {statistics.median(values):.0f} steps/s against the {reference}\'s '
               f'{loop:.0f}: {statistics.median(values) / loop:.0%}; median of the runs\' ratios {paired:.0%}'
               + (' (target >= 80 %)' if name.startswith('full rig') else ''))
+    if args.rt_priority:
+        fifo = statistics.median(rates[f'closed loop, FIFO {args.rt_priority}'])
+        normal = statistics.median(rates['closed loop'])
+        print(f'median of {args.repeats}: closed loop at FIFO {args.rt_priority} {fifo:.0f} steps/s, '
+              f'{fifo / normal:.2f}x the closed loop at normal scheduling')
     for name, runs in cpu.items():
         if runs:
             print_cpu_table(name, runs)
