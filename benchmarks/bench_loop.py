@@ -35,16 +35,25 @@ from pathlib import Path
 PING, PONG = '/bench/ping', '/bench/pong'
 
 
-def _realtime(priority: int):
-    """This thread at SCHED_FIFO `priority` (0: leave it); SystemExit if not permitted."""
+def _realtime(priority: int, threads: str = 'loop'):
+    """This thread (or every thread of the process) at SCHED_FIFO `priority` (0: leave it); SystemExit if refused."""
     from skyhook_common.realtime import RealtimeRequest, apply_realtime
     if priority:
-        outcome = apply_realtime(RealtimeRequest(priority=priority, lock_memory=False))
+        outcome = apply_realtime(RealtimeRequest(priority=priority, lock_memory=False, threads=threads))
         if outcome.warning:
             raise SystemExit(outcome.warning)
 
 
-def _pong(mode: str, priority: int = 0) -> None:
+def _normal_scheduling() -> None:
+    """Every thread of this process back at normal scheduling."""
+    for tid in os.listdir('/proc/self/task'):
+        try:
+            os.sched_setscheduler(int(tid), os.SCHED_OTHER, os.sched_param(0))
+        except ProcessLookupError:
+            pass
+
+
+def _pong(mode: str, priority: int = 0, threads: str = 'loop') -> None:
     """Child: answer every ping with a pong carrying its stamp, until SIGINT/SIGTERM."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -58,7 +67,7 @@ def _pong(mode: str, priority: int = 0) -> None:
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
     node = rclpy.create_node('bench_pong')
-    _realtime(priority)
+    _realtime(priority, threads)
     pub = node.create_publisher(JointState, PONG, rig_qos())
     reply = JointState(name=['suspension_damper'], effort=[0.0], velocity=[0.0])
 
@@ -85,7 +94,7 @@ def _pong(mode: str, priority: int = 0) -> None:
     rclpy.shutdown()
 
 
-def ping_pong(mode: str, round_trips: int, priority: int = 0) -> float:
+def ping_pong(mode: str, round_trips: int, priority: int = 0, threads: str = 'loop') -> float:
     """Round trips/s between this process (raw wait set) and a pong child of `mode`, both at `priority`."""
     import rclpy
     from sensor_msgs.msg import JointState
@@ -93,7 +102,8 @@ def ping_pong(mode: str, round_trips: int, priority: int = 0) -> float:
     from skyhook_common.ros import DirectReader, ignore, rig_qos
     from skyhook_common.stamps import set_stamp, stamp_to_ns
 
-    child = subprocess.Popen([sys.executable, __file__, '--pong', mode, '--pong-priority', str(priority)])
+    child = subprocess.Popen([sys.executable, __file__, '--pong', mode, '--pong-priority', str(priority),
+                              '--pong-threads', threads])
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node('bench_ping', context=context)
@@ -110,7 +120,7 @@ def ping_pong(mode: str, round_trips: int, priority: int = 0) -> float:
         msg = JointState(name=['wheel', 'body'], position=[0.0, 0.0], velocity=[0.0, 0.0])
         warmup = min(500, round_trips)
         start = 0.0
-        _realtime(priority)
+        _realtime(priority, threads)
         for k in range(warmup + round_trips):
             if k == warmup:
                 start = time.perf_counter()
@@ -124,15 +134,16 @@ def ping_pong(mode: str, round_trips: int, priority: int = 0) -> float:
                     reader.wait(1.0)
         return round_trips / (time.perf_counter() - start)
     finally:
-        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        _normal_scheduling()
         node.destroy_node()
         rclpy.shutdown(context=context)
         child.terminate()
         child.wait(10)
 
 
-def closed_loop(steps: int, logs: Path, plant_params: dict, priority: int = 0) -> dict:
-    """Run road + plant + controller in lockstep for `steps` steps (loop threads at `priority`); the plant's summary."""
+def closed_loop(steps: int, logs: Path, plant_params: dict, priority: int = 0, threads: str = 'loop') -> dict:
+    """Run road + plant + controller in lockstep for `steps` steps (at `priority`); the plant's summary."""
+    rt = {'rt_priority': priority, 'rt_threads': threads}
     from skyhook_bringup.node_processes import NodeProcess, wait_all
 
     summary = logs / 'plant_summary.json'
@@ -140,13 +151,13 @@ def closed_loop(steps: int, logs: Path, plant_params: dict, priority: int = 0) -
     procs = [
         NodeProcess('skyhook_controller', 'controller_node', logs / 'controller.log',
                     {'law': 'skyhook_on_off', 'tau_s': 0.01, 'delay_applies_to': 'relative_velocity',
-                     'use_sim_time': True, 'rt_priority': priority}),
+                     'use_sim_time': True, **rt}),
         NodeProcess('skyhook_plant', 'road_node', logs / 'road.log',
                     {'profile': 'harmonic', 'harmonic.freq_hz': 1.3, 'harmonic.amplitude_m': 0.01,
-                     'rt_priority': priority}),
+                     **rt}),
         NodeProcess('skyhook_plant', 'plant_node', logs / 'plant.log',
                     {'duration_s': duration_s, 'damper_mode': 'force', 'summary_file': str(summary),
-                     'rt_priority': priority, **plant_params}),
+                     **rt, **plant_params}),
     ]
     try:
         if not wait_all(procs[2:], timeout_s=60.0 + steps / 200.0):
@@ -197,11 +208,15 @@ def main() -> int:
     parser.add_argument('--load', type=int, default=0, metavar='N',
                         help='N CPU-bound processes beside the benchmark while it runs (default 0)')
     parser.add_argument('--pong', choices=('wait_set', 'executor'), help=argparse.SUPPRESS)
+    parser.add_argument('--rt-threads', choices=('loop', 'process', 'both'), default='loop',
+                        help='with --rt-priority: the loop threads, every thread of each process (Fast DDS\'s '
+                             'included), or both variants (default loop)')
     parser.add_argument('--pong-priority', type=int, default=0, help=argparse.SUPPRESS)
+    parser.add_argument('--pong-threads', default='loop', help=argparse.SUPPRESS)
     args = parser.parse_args()
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     if args.pong:
-        _pong(args.pong, args.pong_priority)
+        _pong(args.pong, args.pong_priority, args.pong_threads)
         return 0
     _domain_lock = use_private_domain()  # noqa: F841 - held while the benchmark runs
     from cpu_load import CpuLoad
@@ -219,14 +234,15 @@ def _measure(args) -> int:
     extra = ' '.join(args.plant) or 'plant defaults'
     spin = ping_pong('executor', args.round_trips)
     print(f'ping-pong, executor spin_once pong: {spin:8.0f} round trips/s')
-    priorities = [0] + ([args.rt_priority] if args.rt_priority else [])
+    threads = ('loop', 'process') if args.rt_threads == 'both' else (args.rt_threads,)
+    priorities = [(0, 'loop')] + ([(args.rt_priority, t) for t in threads] if args.rt_priority else [])
     raws = {p: [] for p in priorities}
     loops = {p: [] for p in priorities}
     for repeat in range(args.repeats):     # interleaved: the machine's load changes between runs
         for p in priorities:
-            raws[p].append(ping_pong('wait_set', args.round_trips, p))
+            raws[p].append(ping_pong('wait_set', args.round_trips, *p))
             with tempfile.TemporaryDirectory(prefix='skyhook-bench-') as logs:
-                loops[p].append(closed_loop(args.steps, Path(logs), plant_params, p)['steps_per_s'])
+                loops[p].append(closed_loop(args.steps, Path(logs), plant_params, *p)['steps_per_s'])
             print(f'run {repeat + 1}, {_scheduling(p)}: bare ping-pong (raw wait sets) {raws[p][-1]:6.0f} round '
                   f'trips/s, closed loop ({extra}) {loops[p][-1]:6.0f} steps/s, ratio '
                   f'{loops[p][-1] / raws[p][-1]:.0%}')
@@ -238,14 +254,16 @@ def _measure(args) -> int:
         raw, loop = statistics.median(raws[p]), statistics.median(loops[p])
         row = f'| {_scheduling(p)} | {raw:,.0f} | {loop:,.0f} | {loop / raw:.0%} |'
         if len(priorities) > 1:
-            row += f' {loop / statistics.median(loops[0]):.2f}x |'
+            row += f' {loop / statistics.median(loops[priorities[0]]):.2f}x |'
         print(row)
     print(f'\nload average after: {os.getloadavg()[0]:.2f}')
     return 0
 
 
-def _scheduling(priority: int) -> str:
-    return f'SCHED_FIFO {priority}' if priority else 'normal scheduling'
+def _scheduling(scheduling: tuple[int, str]) -> str:
+    priority, threads = scheduling
+    return (f'SCHED_FIFO {priority}, {"loop threads" if threads == "loop" else "all threads"}' if priority
+            else 'normal scheduling')
 
 
 if __name__ == '__main__':
