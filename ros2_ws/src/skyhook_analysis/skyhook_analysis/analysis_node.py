@@ -12,6 +12,7 @@ ride metrics on /analysis/ride and its status on /diagnostics. When the plant ha
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import os
 import subprocess
@@ -29,6 +30,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from skyhook_analysis.live.analyzer import AnalysisSettings, DelayMeter, DwellResult, LiveAnalyzer
+from skyhook_analysis.live.applied_delay import AppliedDelayMeter
 from skyhook_analysis.numerics.compiled import PRECOMPILE_COMMAND
 from skyhook_analysis.parameters import ANALYSIS as PARAMETERS
 from skyhook_analysis.report.rig_configuration import (
@@ -69,6 +71,7 @@ WATCHED_STATUS = ('skyhook_plant: plant', 'skyhook_controller: controller', 'sky
 ROAD_PARAMETER_WAIT_S = 5.0   # the road's parameters are optional: wait this much longer for them, s
 BATCH_PERIOD_S = 0.02      # the loop drains its subscriptions this often (fewer wake-ups than one per message)
 PRECOMPILE_WAIT_S = 300.0   # longest the report waits for the background compile of the kernels, s
+SIGNAL_DAMPER = topics.SIGNAL_NAMES.index('damper_force')
 SIGNAL_BODY, SIGNAL_STROKE, SIGNAL_TYRE = (topics.SIGNAL_NAMES.index(n) for n in
                                            ('body_acceleration', 'suspension_stroke', 'tyre_dynamic_force'))
 
@@ -86,6 +89,7 @@ class AnalysisNode(Node):
         self._source = p['configuration_source']
         self._parameter_timeout_s = p['parameter_timeout_s']
         self._report_dir = p['report_dir']
+        self._link = p['link']
         self._offline_reference = p['offline_reference']
         self._control_rate_divisors = [d for d in p['control_rate_divisors'] if d > 1]
         self._ride_period_s = p['ride_period_s']
@@ -125,6 +129,8 @@ class AnalysisNode(Node):
         self._analyzer: LiveAnalyzer | None = None
         self._pending = {name: [] for name in self._wires}   # samples held until the configuration is known
         self._delay = DelayMeter()
+        self._applied = AppliedDelayMeter(self._delay.source_stamp)
+        self._failsafe_events: list[tuple[float, bool]] = []   # (sim s, fail-safe active) as the plant said
         self._fetcher = None
         if self._source in ('auto', 'nodes'):
             from skyhook_analysis.rig_parameters import ParameterFetcher
@@ -201,6 +207,8 @@ class AnalysisNode(Node):
                         params['controller'] = controller
                     if road is not None:
                         params['road'] = road
+                    if self._link:
+                        params['link'] = json.loads(self._link)
                     self._use_configuration(RigConfiguration(params, 'nodes'))
                     return
         if time.monotonic() - self._started_s > self._parameter_timeout_s:
@@ -227,6 +235,7 @@ class AnalysisNode(Node):
     def _use_configuration(self, config: RigConfiguration) -> None:
         problem = theory_problem(config)
         self._config = config
+        self._applied.warmup_s = config.effective_tau_s
         if problem:
             self._config_note = problem
             self.get_logger().warning(f'no averaging predictions: {problem}')
@@ -306,7 +315,15 @@ class AnalysisNode(Node):
             for status in array.status:
                 if status.name in WATCHED_STATUS:
                     self.node_status[status.name] = {kv.key: kv.value for kv in status.values}
+                    if status.name == WATCHED_STATUS[0]:
+                        self._note_failsafe(array.header.stamp, self.node_status[status.name])
         return got
+
+    def _note_failsafe(self, stamp, values: dict) -> None:
+        """Record when the plant's fail-safe engaged and released (its diagnostics' stamp, sim s)."""
+        active = values.get('fallback_active') == 'True'
+        if (self._failsafe_events[-1][1] if self._failsafe_events else False) != active:
+            self._failsafe_events.append((stamp.sec + stamp.nanosec * 1e-9, active))
 
     def _feed(self, topic: str, rows) -> None:
         if not rows:
@@ -320,9 +337,11 @@ class AnalysisNode(Node):
         elif topic == topics.PLANT_SIGNALS:
             self._analyzer.add_signals(np.column_stack([a[:, 0] * 1e-9, a[:, 1 + SIGNAL_BODY],
                                                         a[:, 1 + SIGNAL_STROKE], a[:, 1 + SIGNAL_TYRE]]))
+            self._applied.add_signals([r[0] for r in rows], [r[1 + SIGNAL_DAMPER] for r in rows])
         else:
             for r in rows:
                 self._delay.add_command(r[0], r[2])
+                self._applied.add_command(r[0], r[1], r[2])
 
     # -- output -------------------------------------------------------------------------
 
@@ -370,10 +389,18 @@ class AnalysisNode(Node):
                   ('current_steady', a.current_steady if a else False),
                   ('segments_not_measured', a.rejected_dwells if a else 0),
                   ('realized_delay_s', f'{self._delay.realized_delay_s:.6f}'),
+                  *self._applied_status(),
                   ('buffered_samples', a.buffered_samples if a else sum(map(len, self._pending.values())))]
         values += [(f'received {t}', n) for t, n in self._received.items()]
         values += [(f'repeated {t}', n) for t, n in self._repeated.items() if n]
         return values + self._rejects.as_key_values()
+
+    def _applied_status(self):
+        realized = self._applied.summary()['realized']
+        values = [(f'applied_delay_{p}_s', f'{realized[p]:.6f}') for p in ('p50', 'p99', 'max')]
+        values += [('failsafe_events', '; '.join(f'{"on" if on else "off"} at {t:.3f} s'
+                                                  for t, on in self._failsafe_events) or 'none')]
+        return values
 
     def _publish_diagnostics(self) -> None:
         level, message = OK, 'analysing'
@@ -433,7 +460,8 @@ class AnalysisNode(Node):
                                   control_rate_divisors=self._control_rate_divisors,
                                   received=dict(self._received),
                                   repeated={t: n for t, n in self._repeated.items() if n}, rejected=self._rejects.total,
-                                  node_status=self.node_status, extent=self._run_extent(end_reason))
+                                  node_status=self.node_status, extent=self._run_extent(end_reason),
+                                  applied=self._applied, failsafe_events=self._failsafe_events)
             self.get_logger().info(f'report: {report}')
         return 0
 

@@ -33,6 +33,8 @@ ANALYSIS = ParameterSpec('analysis', [
     Parameter('configuration_source', 'auto', "where the rig's parameters come from: auto (the nodes, else "
               f'{RIG_CONFIGURATION} from a replayed bag), nodes or topic', choices=CONFIGURATION_SOURCES),
     Parameter('parameter_timeout_s', 30.0, "wait this long (wall) for the nodes' parameters", 's', **POSITIVE),
+    Parameter('link', '', "the controller's network link as JSON (the launcher's --controller-netns, docs/hil.md; "
+              '"" = loopback), kept in the rig configuration'),
     Parameter('report_dir', '', 'write report.md, CSV and PNG here when the run ends ("" = no report)'),
     Parameter('offline_reference', True, 'report: also run the offline references (replica, DDE, control-rate '
               'study) at the measured dwells'),

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import yaml
 
+from skyhook_bringup import network_link
 from skyhook_bringup.node_processes import LAUNCHER_DOMAIN_IDS, NodeProcess, NodeProcessError, claim_domain_id
 from skyhook_bringup.rig_plan import (
     ANALYSIS,
@@ -181,7 +182,42 @@ def parse_args(argv):
                              'the middleware\'s included')
     parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE:NAME=VALUE',
                         help='override one parameter, e.g. -p plant:passive_zeta=0.3 (repeatable)')
+    _add_link_arguments(parser)
     return parser.parse_args(argv)
+
+
+def _add_link_arguments(parser) -> None:
+    """--controller-netns and the link's options (docs/hil.md)."""
+    link = parser.add_argument_group('controller on another host (docs/hil.md; root or CAP_NET_ADMIN)')
+    link.add_argument('--controller-netns', action='store_true',
+                      help='run the controller in network namespace "ecu", the rest of the rig in "rig", joined '
+                           'by a veth link on a private /30; removed again at the end')
+    link.add_argument('--link-delay-ms', type=float, default=0.0, help='netem delay on each direction, ms')
+    link.add_argument('--link-jitter-ms', type=float, default=0.0, help='netem delay spread, ms')
+    link.add_argument('--link-distribution', default='normal', choices=network_link.DISTRIBUTIONS,
+                      help='distribution of the delay spread (default normal)')
+    link.add_argument('--link-loss-pct', type=float, default=0.0, help='netem random loss, %% of packets')
+    link.add_argument('--link-reorder-pct', type=float, default=0.0, help='netem reordering, %% of packets')
+    link.add_argument('--link-rate-mbit', type=float, default=0.0, help='rate limit, Mbit/s (tbf; 0 = none)')
+    link.add_argument('--link-partition', type=float, nargs=2, default=None, metavar=('AT_S', 'FOR_S'),
+                      help='take the link down at sim time AT_S for FOR_S wall seconds')
+
+
+def _link_options(args) -> network_link.LinkOptions | None:
+    """The link of --controller-netns (None without it); its options refused without it."""
+    at_s, for_s = args.link_partition or (None, 0.0)
+    options = network_link.LinkOptions(
+        delay_ms=args.link_delay_ms, jitter_ms=args.link_jitter_ms, distribution=args.link_distribution,
+        loss_pct=args.link_loss_pct, reorder_pct=args.link_reorder_pct, rate_mbit=args.link_rate_mbit,
+        partition_at_s=at_s, partition_for_s=for_s)
+    if not args.controller_netns:
+        if options != network_link.LinkOptions(distribution=args.link_distribution):
+            raise LaunchError('the --link-* options need --controller-netns')
+        return None
+    if not network_link.has_net_admin():
+        raise network_link.LinkUnavailable(f'--controller-netns {network_link.NO_PRIVILEGE}')
+    options.check()
+    return options
 
 
 def _parse_override(text: str):
@@ -202,7 +238,7 @@ def main(argv=None) -> int:
             domain_id, _lock = claim_domain_id(LAUNCHER_DOMAIN_IDS)
             os.environ['ROS_DOMAIN_ID'] = str(domain_id)
         return run(args, stops)
-    except (LaunchError, NodeProcessError) as err:
+    except (LaunchError, NodeProcessError, network_link.LinkError) as err:
         print(f'error: {err}', file=sys.stderr)
         return 2
     finally:
@@ -234,6 +270,7 @@ def run(args, stops: StopRequests) -> int:
         node, name, value = _parse_override(text)
         overrides.setdefault(node, {})[name] = value
     record = not args.no_record
+    link_options = _link_options(args)
     plan = plan_rig(load_parameters(config), overrides, record=record)
     params, specs, duration_s, with_controller = plan.params, plan.nodes, plan.duration_s, plan.with_controller
 
@@ -251,11 +288,21 @@ def run(args, stops: StopRequests) -> int:
             params['recorder']['ready_topics'] = ['/damper/command']
     params['analysis'].setdefault('report_dir', str(out.resolve()))
     params['analysis'].setdefault('use_sim_time', True)
+    if link_options is not None:
+        params['analysis']['link'] = json.dumps(link_options.describe(), sort_keys=True)
     run_params = plan.write(out / 'params.yaml')
+    link = _open_link(link_options, out) if link_options is not None else None
     print(f'skyhook rig: {config} -> {out}  (ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]}, '
           f'{duration_s:.1f} s of road)', file=sys.stderr)
     launched_at = time.time()
-    clock = ClockWatch()
+    try:
+        clock = ClockWatch()
+    except BaseException:
+        _close_link(link, None)
+        raise
+    partition = (network_link.Partition(link, link_options.partition_at_s, link_options.partition_for_s,
+                                        log=lambda text: print(f'\n{text}', file=sys.stderr))
+                 if link is not None and link_options.partition_at_s is not None else None)
     processes = []
     failed = []
     recorder_lost = False
@@ -267,9 +314,12 @@ def run(args, stops: StopRequests) -> int:
             if stops:
                 break
             env = OBSERVER_TRANSPORT_ENV[args.observer_transport] if spec in OBSERVERS else {}
+            prefix = ()
+            if link is not None and spec is CONTROLLER:
+                env, prefix = {**env, **ECU_ENV}, link.exec_prefix(network_link.ECU_ROLE)
             processes.append(NodeProcess(spec.package, spec.executable, out / 'logs' / f'{spec.name}.log',
                                          params_files=[run_params], node_name=spec.name,
-                                         env={**os.environ, **env} if env else None))
+                                         env={**os.environ, **env} if env else None, prefix=prefix))
         progress = Progress(duration_s)
         deadline = time.monotonic() + args.timeout_s
         plant = processes[specs.index(PLANT)] if not stops else None
@@ -279,8 +329,10 @@ def run(args, stops: StopRequests) -> int:
             if time.monotonic() > deadline:
                 raise LaunchError(f'rig still running after --timeout-s {args.timeout_s} s')
             if restarts_left and CONTROLLER in specs:
-                restarts_left -= _respawn_controller(processes, specs, out, run_params, restarts_left)
+                restarts_left -= _respawn_controller(processes, specs, out, run_params, restarts_left, link)
             recorder_lost = _check_processes(processes, recorder_lost)
+            if partition is not None:
+                partition.poll(clock.sim_time_s)
             progress.update(clock.sim_time_s)
             time.sleep(0.1)
         if not stops:
@@ -305,6 +357,7 @@ def run(args, stops: StopRequests) -> int:
             if code != 0 and not (stops and code in (-signal.SIGKILL, -signal.SIGINT)):
                 failed.append((proc.name, code, proc.log_path))
         clock.close()
+        _close_link(link, partition, out)
         if record:
             _finish_bag(Path(params['recorder']['output']), processes, started=refused is None and not stops)
     print('\nnode                           exit  log', file=sys.stderr)
@@ -327,7 +380,7 @@ def run(args, stops: StopRequests) -> int:
     return 0
 
 
-def _respawn_controller(processes, specs, out: Path, run_params: Path, restarts_left: int) -> int:
+def _respawn_controller(processes, specs, out: Path, run_params: Path, restarts_left: int, link=None) -> int:
     """Start the controller again if it died (--controller-restarts); 1 if it was restarted."""
     index = specs.index(CONTROLLER)
     dead = processes[index]
@@ -337,8 +390,48 @@ def _respawn_controller(processes, specs, out: Path, run_params: Path, restarts_
     print(f'\nwarning: the controller exited with code {dead.returncode} (see {dead.log_path}); restarting it '
           f'({restarts_left - 1} restart(s) left), the plant on its fail-safe damper meanwhile', file=sys.stderr)
     processes[index] = NodeProcess(CONTROLLER.package, CONTROLLER.executable, out / 'logs' / f'controller-{number}.log',
-                                   params_files=[run_params], node_name=CONTROLLER.name)
+                                   params_files=[run_params], node_name=CONTROLLER.name,
+                                   **({'env': {**os.environ, **ECU_ENV}, 'prefix': link.exec_prefix('ecu')}
+                                      if link is not None else {}))
     return 1
+
+
+# The controller's process in "ecu" speaks UDP only: Fast DDS would otherwise use shared
+# memory with the rig's processes on this same machine, and nothing would cross the link.
+ECU_ENV = {'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'}
+
+
+def _open_link(options: network_link.LinkOptions, out: Path) -> network_link.NetworkLink:
+    """Create the namespaces and the link, move the launcher (and so the rig's nodes) into
+    "rig", and let DDS discover across the link there (SUBNET: the namespaces hold only
+    `lo` and the link)."""
+    link = network_link.NetworkLink(options)
+    link.create()
+    try:
+        link.host_namespace_fd = os.open('/proc/self/ns/net', os.O_RDONLY)
+        network_link.enter_namespace(link.rig)
+    except BaseException:
+        link.remove()
+        raise
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SUBNET'
+    print(f'link: controller in {link.ecu} ({network_link.ECU_ADDRESS}), rig in {link.rig} '
+          f'({network_link.RIG_ADDRESS}); qdisc: {" ".join(options.qdisc_args()) or "none"}', file=sys.stderr)
+    (out / 'link.json').write_text(json.dumps({**options.describe(), 'rig_namespace': link.rig,
+                                               'ecu_namespace': link.ecu}, indent=2), encoding='utf-8')
+    return link
+
+
+def _close_link(link, partition, out: Path | None = None) -> None:
+    """Back to the host's namespace, the link's record written, the namespaces removed."""
+    if link is None:
+        return
+    record = {'counters': link.counters(), 'partition': partition.record() if partition is not None else None}
+    network_link.leave_namespace(link.host_namespace_fd)
+    link.remove()
+    if out is not None:
+        document = json.loads((out / 'link.json').read_text(encoding='utf-8'))
+        (out / 'link.json').write_text(json.dumps({**document, **record}, indent=2), encoding='utf-8')
+        print(f'link: removed {link.rig} and {link.ecu}; {record["counters"]}', file=sys.stderr)
 
 
 def _check_processes(processes, recorder_lost: bool) -> bool:

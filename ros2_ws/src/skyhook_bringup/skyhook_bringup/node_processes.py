@@ -114,15 +114,16 @@ class NodeProcess:
 
     Use as a context manager, or call stop(); stopping sends SIGINT, then SIGTERM,
     then SIGKILL, each after a grace period, so a stuck node never hangs its caller.
+    `prefix` runs the node through a command that execs it (`ip netns exec NAME`).
     """
 
     def __init__(self, package: str, executable: str, log_path: Path, parameters: dict | None = None,
                  params_files=(), remappings: dict | None = None, node_name: str | None = None,
-                 env: dict | None = None):
+                 env: dict | None = None, prefix=()):
         self.package = package
         self.executable = executable
         self.log_path = Path(log_path)
-        self.command = [str(find_executable(package, executable))] + ros_arguments(
+        self.command = [*prefix, str(find_executable(package, executable))] + ros_arguments(
             parameters, params_files, remappings, node_name)
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         self._log = open(self.log_path, 'wb')

@@ -5,8 +5,9 @@ with synthetic signals.
 """
 
 from .analyzer import AnalysisSettings, DelayMeter, DwellResult, LiveAnalyzer, RideMetrics, RideSummary
+from .applied_delay import AppliedDelayMeter
 from .iso2631 import WkFilter, wk_response
 from .transmissibility import DwellMeasurement, first_harmonic, measure_dwell
 
-__all__ = ['AnalysisSettings', 'DelayMeter', 'DwellMeasurement', 'DwellResult', 'LiveAnalyzer', 'RideMetrics',
-           'RideSummary', 'WkFilter', 'first_harmonic', 'measure_dwell', 'wk_response']
+__all__ = ['AnalysisSettings', 'AppliedDelayMeter', 'DelayMeter', 'DwellMeasurement', 'DwellResult', 'LiveAnalyzer',
+           'RideMetrics', 'RideSummary', 'WkFilter', 'first_harmonic', 'measure_dwell', 'wk_response']

@@ -533,6 +533,10 @@ class DelayMeter:
                     del self._recent[v]
             self._order = keep
 
+    def source_stamp(self, vr_mps: float) -> int | None:
+        """Stamp of the recent state with this relative velocity (None if none had it)."""
+        return self._recent.get(vr_mps)
+
     def add_command(self, stamp_ns: int, vr_mps: float) -> None:
         self._seen += 1
         if self._seen % self._every:

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from skyhook_analysis.report import realized_delay
 from skyhook_analysis.report.control_rate import control_rate_study, gap_columns, rate_label
 from skyhook_analysis.report.rig_configuration import (
     Predictions,
@@ -147,7 +148,8 @@ def scheduling_line(node_status: dict) -> str:
 
 def write_report(out: Path, config: RigConfiguration, results, ride, delay, settings, offline_reference=True,
                  received=None, rejected: int = 0, node_status: dict | None = None, repeated=None,
-                 control_rate_divisors=(), extent: RunExtent | None = None) -> Path:
+                 control_rate_divisors=(), extent: RunExtent | None = None, applied=None,
+                 failsafe_events=()) -> Path:
     """Write report.md, transmissibility.csv, the plots and analysis.json into `out`.
 
     Args:
@@ -165,6 +167,8 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
         extent: the planned run against the one that took place (a run cut short is
             reported at the top, a dwell it ended inside is not steady, dwells never run
             are listed).
+        applied: AppliedDelayMeter (the delay each applied command realized), or None.
+        failsafe_events: [(sim s, fail-safe active)] as the plant's diagnostics said.
     Returns:
         The report's path.
     """
@@ -207,6 +211,13 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
             writer.writerow({k: (f'{v:.12g}' if isinstance(v, float) else v) for k, v in row.items()}
                             | {'delay_model': label})
     _plot(out / 'transmissibility.png', config, rows, label)
+    applied_summary = applied.summary() if applied is not None else None
+    measured = None
+    if applied_summary is not None:
+        realized_delay.plot_histogram(out / 'realized_delay.png', config, applied_summary)
+        if realized_delay.differs_from_tau(config, applied_summary):
+            measured = _reference('predictions with the measured delay', realized_delay.measured_delay_predictions,
+                                  notes, config, freqs, b, applied_summary, offline_reference)
     if rows:
         _plot_gaps(out / 'gaps.png', config, rows, label)
     if study:
@@ -218,7 +229,9 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
         'ride': dict(zip(ride.FIELDS, ride.as_tuple())),
         'delay': {'configured_s': config.tau_s, 'effective_s': config.effective_tau_s,
                   'realized_s': delay.realized_delay_s, 'spread_s': delay.spread_s,
-                  'matched_commands': len(delay.lags_ns)},
+                  'matched_commands': len(delay.lags_ns), 'applied': applied_summary,
+                  'measured_delay_predictions': measured,
+                  'failsafe_events': [{'sim_s': t, 'active': on} for t, on in failsafe_events]},
         'received': received or {}, 'repeated': repeated or {}, 'rejected': rejected, 'node_status': node_status or {},
         'run': ({'planned_s': extent.planned_s, 'ended_s': extent.ended_s, 'ended_early': extent.ended_early,
                  'end_reason': extent.end_reason, 'not_run_hz': extent.not_run_hz} if extent else None),
@@ -268,6 +281,9 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
         lines += _gap_lines(rows)
     if study:
         lines += _control_rate_lines(rows, study)
+    if applied_summary is not None:
+        lines += realized_delay.section_lines(config, applied_summary, node_status or {}, rows, measured,
+                                              failsafe_events)
     lines += ['', '## Ride metrics over the whole run', '',
               '| duration (s) | Wk-weighted rms body acceleration (m/s2) | rms body acceleration (m/s2) '
               '| rms suspension stroke (m) | rms dynamic tyre load / static load |',
