@@ -81,3 +81,12 @@ def test_granted_priority_puts_the_loop_thread_or_the_whole_process_under_sched_
         assert others == ({(SCHED_OTHER, 0)} if threads == 'loop' else {(SCHED_FIFO, 50)}), policies
         assert node.stop() == 0
     assert REFUSED not in node.log_text()
+
+
+def test_the_launchers_auto_probe_says_whether_fifo_is_permitted_and_leaves_the_caller_alone():
+    probe = ('import os; from skyhook_common.realtime import fifo_permitted; '
+             'print(fifo_permitted(), os.sched_getscheduler(0))')
+    refused = subprocess.run([*without_rt_permission(), sys.executable, '-c', probe], capture_output=True, text=True)
+    assert refused.stdout.split() == ['False', str(SCHED_OTHER)], refused.stderr
+    here = subprocess.run([sys.executable, '-c', probe], capture_output=True, text=True)
+    assert here.stdout.split() == [str(fifo_permitted()), str(SCHED_OTHER)], here.stderr

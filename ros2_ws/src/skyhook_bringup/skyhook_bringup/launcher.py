@@ -40,7 +40,7 @@ from skyhook_bringup.rig_plan import (
     realtime_overrides,
 )
 from skyhook_common.delay_models import MODEL_NAMES
-from skyhook_common.realtime import RT_THREADS
+from skyhook_common.realtime import AUTO_PRIORITY, RT_THREADS, fifo_permitted
 from skyhook_common.topics import PLANT_STATE as PLANT_STATE_TOPIC
 
 READY_TIMEOUT_S = 60.0
@@ -171,10 +171,11 @@ def parse_args(argv):
     parser.add_argument('--controller-restarts', type=int, default=0, metavar='N',
                         help='restart a controller that dies during the run, up to N times (HIL: the plant '
                              'damps on its fail-safe meanwhile); default 0: a dead node ends the run')
-    parser.add_argument('--rt-priority', type=int, default=None, metavar='P',
+    parser.add_argument('--rt-priority', type=_rt_priority, default=None, metavar='P|auto',
                         help='run the loop (road, plant, controller) under SCHED_FIFO priority P (1-99; the '
                              'recorder and analysis stay at normal priority); falls back with a warning where not '
-                             'permitted. Default: the config\'s rt_priority (0, normal scheduling)')
+                             f'permitted. auto: {AUTO_PRIORITY} where permitted, else normal scheduling without a '
+                             'warning. Default: the config\'s rt_priority (0, normal scheduling)')
     parser.add_argument('--rt-cpus', default='', metavar='LIST',
                         help='pin the loop nodes to these CPUs, e.g. 1 or 0-1 (with --rt-priority)')
     parser.add_argument('--rt-threads', choices=RT_THREADS, default='loop',
@@ -220,6 +221,15 @@ def _link_options(args) -> network_link.LinkOptions | None:
     return options
 
 
+def _rt_priority(text: str):
+    if text == 'auto':
+        return text
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number 0-99 or 'auto', got {text!r}") from None
+
+
 def _parse_override(text: str):
     try:
         node, rest = text.split(':', 1)
@@ -263,6 +273,10 @@ def run(args, stops: StopRequests) -> int:
         overrides.setdefault('road', {}).update({'profile': 'stepped_sine', 'stepped_sine.freqs_hz': args.freqs_hz})
     if args.dwell_s:
         overrides.setdefault('road', {})['stepped_sine.dwell_s'] = [args.dwell_s]
+    if args.rt_priority == 'auto':
+        args.rt_priority = AUTO_PRIORITY if fifo_permitted(AUTO_PRIORITY) else 0
+        scheduling = f'SCHED_FIFO {args.rt_priority}' if args.rt_priority else 'normal scheduling (FIFO not permitted)'
+        print(f'skyhook rig: the loop at {scheduling} (--rt-priority auto)', file=sys.stderr)
     if args.rt_priority is not None or args.rt_cpus:
         for node, values in realtime_overrides(args.rt_priority or 0, args.rt_cpus, args.rt_threads).items():
             overrides.setdefault(node, {}).update(values)

@@ -141,6 +141,27 @@ def apply_realtime(request: RealtimeRequest) -> RealtimeOutcome:
     return outcome
 
 
+#: the priority `--rt-priority auto` asks for where it is permitted (ros2_control's default)
+AUTO_PRIORITY = 50
+
+
+def fifo_permitted(priority: int = AUTO_PRIORITY) -> bool:
+    """Whether this process may put a thread under SCHED_FIFO `priority` (tried on a thread of its own)."""
+    result = []
+
+    def attempt():
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            result.append(True)
+        except (PermissionError, OSError):
+            result.append(False)
+
+    thread = threading.Thread(target=attempt, name='fifo-probe')
+    thread.start()
+    thread.join()
+    return result[0]
+
+
 def rt_throttling() -> str:
     """The kernel's RT throttling, as /proc/sys/kernel/sched_rt_{runtime,period}_us give it."""
     try:
