@@ -1,8 +1,9 @@
 """A CPU-bound load beside a benchmark (stress-like), bounded in time.
 
 `CpuLoad(n, max_s)` starts n processes that spin at normal priority until they are
-stopped or `max_s` has passed (each watches its own deadline, so a benchmark that dies
-leaves nothing running for long). Used by the benchmarks' `--load N`.
+stopped, `max_s` has passed or the benchmark that started them has gone (each watches
+its deadline and its parent, so a benchmark that dies leaves nothing running). Used by
+the benchmarks' `--load N`.
 """
 
 from __future__ import annotations
@@ -10,7 +11,12 @@ from __future__ import annotations
 import subprocess
 import sys
 
-_SPIN = 'import time\nend = time.monotonic() + {max_s}\nwhile time.monotonic() < end:\n    pass\n'
+_SPIN = '''import os, time
+parent, end = os.getppid(), time.monotonic() + {max_s}
+while time.monotonic() < end and os.getppid() == parent:
+    for _ in range(100_000):
+        pass
+'''
 
 
 class CpuLoad:
