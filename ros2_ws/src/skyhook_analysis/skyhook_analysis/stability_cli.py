@@ -118,7 +118,8 @@ def _progress(start):
     return report
 
 
-def _plot(params, verdicts, path):
+def plot_map(params, verdicts, path):
+    """The three-panel map (averaging, Floquet, from rest) of (n_tau, n_freq) verdicts, as a PNG."""
     from skyhook_analysis.report import plots
     plt = plots.plt
     taus_ms = verdicts.tau_s[:, 0] * 1e3
@@ -172,7 +173,7 @@ def _run_map(params, args, options):
     verdicts = stability_map(params, args.model, taus, freqs, args.road_amplitude_m, options,
                              progress=_progress(start))
     write_csv(out / 'stability_map.csv', verdicts.as_columns())
-    _plot(params, verdicts, out / 'stability_map.png')
+    plot_map(params, verdicts, out / 'stability_map.png')
     n_wrong = int(np.sum(verdicts.averaging_wrong))
     n_loose = int(np.sum(~verdicts.floquet_converged & verdicts.orbit_found))
     n_bad = int(np.sum(~verdicts.consistent))

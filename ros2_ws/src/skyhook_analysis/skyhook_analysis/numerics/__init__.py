@@ -20,7 +20,7 @@ _EXPORTS = {
     'DdeOptions': 'dde', 'DdeResult': 'dde', 'FloquetResult': 'dde', 'floquet_multipliers': 'dde',
     'simulate_dde_batch': 'dde', 'step_halving_check': 'dde',
     'StabilityOptions': 'stability', 'StabilityVerdicts': 'stability', 'stability_map': 'stability',
-    'stability_point': 'stability',
+    'stability_point': 'stability', 'stability_row': 'stability',
     'DiscreteRigResult': 'replica', 'RigSetup': 'replica', 'setup_from_parameters': 'replica', 'simulate': 'replica',
     'CompiledRun': 'discrete_loop', 'simulate_compiled': 'discrete_loop',
 }

@@ -146,8 +146,21 @@ class StabilityVerdicts:
         }
 
 
-def _row(params, law, freqs, b, options):
-    """Verdict arrays at one delay over a batch of frequencies."""
+#: The columns of stability_row, in order.
+ROW_COLUMNS = ('averaging_max_real_eig_per_s', 'averaging_stable', 'averaging_converged',
+               'averaging_transmissibility', 'floquet_max_modulus', 'floquet_max_modulus_half_step',
+               'floquet_converged', 'floquet_orbit', 'from_rest_outcome', 'from_rest_transmissibility_h1')
+
+
+def stability_row(params: QuarterCarParams, law: DamperLaw, freqs, b: float,
+                  options: StabilityOptions) -> tuple[dict, list]:
+    """Verdict arrays at one delay over a batch of frequencies, and their messages.
+
+    The per-point computation of every stability map (stability_map here, the campaign
+    runner's stability points): the averaging is continued along the frequencies in the
+    given order, the Floquet and from-rest verdicts of a frequency do not depend on the
+    rest of the batch.
+    """
     avg = solve_steady_state(params, law, freqs, b)
     dde = DdeOptions(**{**options.dde.__dict__, 'max_duration_s': options.from_rest_duration_s,
                         'min_duration_s': min(options.dde.min_duration_s, options.from_rest_duration_s)})
@@ -222,7 +235,7 @@ def stability_map(params: QuarterCarParams, model: str, taus_s, freqs_hz,
     rows = []
     messages = []
     for j, law in enumerate(laws):
-        row, msg = _row(params, law, freqs, b, options)
+        row, msg = stability_row(params, law, freqs, b, options)
         rows.append(row)
         messages += msg
         if progress is not None:
