@@ -46,7 +46,7 @@ fi
 
 ws="$root/ros2_ws"
 build_stamp="$ws/install/.skyhook-sources"
-src_hash="$(cd "$ws/src" && find . -type f \( -name '*.xml' -o -name 'setup.py' -o -name 'setup.cfg' -o -path '*/resource/*' -o -path '*/launch/*' -o -path '*/config/*' \) -print0 | sort -z | xargs -0 sha256sum | sha256sum | cut -d' ' -f1)"
+src_hash="$(cd "$ws/src" && find . -type f \( -name '*.xml' -o -name 'setup.py' -o -name 'setup.cfg' -o -path '*/resource/*' -o -path '*/launch/*' -o -path '*/config/*' -o -path '*/campaigns/*' \) -print0 | sort -z | xargs -0 sha256sum | sha256sum | cut -d' ' -f1)"
 src_hash="$src_hash-$(cd "$ws/src" && find . -name '*.py' | sort | sha256sum | cut -d' ' -f1)"
 if [ "$(cat "$build_stamp" 2>/dev/null)" != "$src_hash" ]; then
   echo "setup: colcon build (symlink install) of ros2_ws"
