@@ -51,17 +51,19 @@ CPU_WINDOW = (0.4, 0.9)   # the part of the plant's life whose CPU use --cpu rep
 
 def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'default',
             sampler: ThreadCpuSampler | None = None, clock_every_n: int = 1,
-            road_sample_period_s: float = 0.001, rt_priority: int = 0) -> dict:
+            road_sample_period_s: float = 0.001, rt_priority: int = 0, rt_threads: str = 'loop') -> dict:
     """Run the loop with the given observers for `steps` steps; the plant's summary plus counts.
 
-    `rt_priority`: the loop nodes' (road, plant, controller) SCHED_FIFO priority; the
-    observers stay at normal priority. With the recorder, 'bag' says whether the bag holds
-    every message of every per-step topic.
+    `rt_priority`, `rt_threads`: the loop nodes' (road, plant, controller) SCHED_FIFO
+    priority and which of their threads get it; the observers stay at normal priority.
+    With the recorder, 'bag' says whether the bag holds every message of every per-step
+    topic.
 
     With a sampler, every node process is watched and the result has 'cpu_us_per_step':
     {process: {thread class: CPU us per step}} over CPU_WINDOW of the plant's life.
     """
     ticks_before = machine_cpu_ticks()
+    rt = {'rt_priority': rt_priority, 'rt_threads': rt_threads}
     from skyhook_bringup.node_processes import NodeProcess, wait_all
     from skyhook_bringup.rig_plan import OBSERVER_TRANSPORT_ENV, reader_counts
 
@@ -87,7 +89,7 @@ def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'def
         procs.append(analysis)
     procs.append(NodeProcess('skyhook_controller', 'controller_node', logs / 'controller.log',
                              {'law': 'skyhook_on_off', 'tau_s': 0.01, 'delay_applies_to': 'relative_velocity',
-                              'use_sim_time': True, 'rt_priority': rt_priority, **readers['controller']}))
+                              'use_sim_time': True, **rt, **readers['controller']}))
     if recorder is not None:
         deadline = time.monotonic() + 60.0
         while not ready.exists():
@@ -100,10 +102,10 @@ def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'def
         NodeProcess('skyhook_plant', 'road_node', logs / 'road.log',
                     {'profile': 'stepped_sine', 'stepped_sine.freqs_hz': FREQS_HZ,
                      'stepped_sine.dwell_s': [duration_s / len(FREQS_HZ)], 'sample_period_s': road_sample_period_s,
-                     'rt_priority': rt_priority, **readers['road']}),
+                     **rt, **readers['road']}),
         NodeProcess('skyhook_plant', 'plant_node', logs / 'plant.log',
                     {'duration_s': duration_s, 'damper_mode': 'force', 'summary_file': str(summary),
-                     'clock_every_n': clock_every_n, 'rt_priority': rt_priority, **readers['plant']}),
+                     'clock_every_n': clock_every_n, **rt, **readers['plant']}),
     ]
     plant = procs[-1]
     for proc in procs if sampler is not None else ():
@@ -196,6 +198,8 @@ def main() -> int:
     parser.add_argument('--rt-priority', type=int, default=0, metavar='P',
                         help='also run the loop and the full rig with the loop nodes at SCHED_FIFO P (observers '
                              'at normal priority)')
+    parser.add_argument('--rt-threads', choices=('loop', 'process'), default='loop',
+                        help='with --rt-priority: the loop threads only, or every thread of the loop nodes')
     parser.add_argument('--cpu', action='store_true',
                         help='print the CPU time per step of each node process and thread class')
     args = parser.parse_args()
@@ -213,9 +217,9 @@ def main() -> int:
         variants[name] = (OBSERVERS, 'default', {'clock_every_n': args.clock_every_n,
                                                  'road_sample_period_s': args.road_sample_period_s})
     if args.rt_priority:
-        variants[f'closed loop, FIFO {args.rt_priority}'] = ((), 'default', {'rt_priority': args.rt_priority})
-        variants[f'full rig, loop at FIFO {args.rt_priority}'] = (OBSERVERS, 'default',
-                                                                 {'rt_priority': args.rt_priority})
+        rt = {'rt_priority': args.rt_priority, 'rt_threads': args.rt_threads}
+        variants[f'closed loop, FIFO {args.rt_priority}'] = ((), 'default', rt)
+        variants[f'full rig, loop at FIFO {args.rt_priority}'] = (OBSERVERS, 'default', rt)
     rates = {name: [] for name in variants}
     cpu = {name: [] for name in variants}
     for repeat in range(args.repeats):      # interleaved: the machine's load changes between runs
