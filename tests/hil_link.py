@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
+from launcher_process import LauncherProcess
 
 from skyhook_bringup import network_link
 
@@ -32,54 +32,25 @@ def skip_without_netem() -> None:
         pytest.skip(missing)
 
 
-class HilLauncher:
+class HilLauncher(LauncherProcess):
     """The launcher with --controller-netns as a process, its terminal output in a file."""
 
     def __init__(self, out: Path, *args: str):
-        self.out = out
-        self.stderr_path = out.parent / f'{out.name}.stderr'
-        self._stderr = open(self.stderr_path, 'w')
-        self.process = subprocess.Popen(
-            [sys.executable, '-m', 'skyhook_bringup.launcher', '--out', str(out), '--controller-netns', *SHORT,
-             *args], stdout=subprocess.DEVNULL, stderr=self._stderr, text=True)
-
-    @property
-    def stderr(self) -> str:
-        return self.stderr_path.read_text()
+        super().__init__(out, '--controller-netns', *SHORT, *args)
 
     @property
     def namespaces(self) -> tuple[str, str]:
         return network_link.namespace_names(self.process.pid)
 
-    def wait_for(self, condition, timeout_s: float, what: str) -> None:
-        deadline = time.monotonic() + timeout_s
-        while not condition():
-            assert self.process.poll() is None, f'the launcher ended before {what}:\n{self.stderr[-3000:]}'
-            assert time.monotonic() < deadline, f'{what} did not happen within {timeout_s} s:\n{self.stderr[-3000:]}'
-            time.sleep(0.05)
-
     def stepping(self) -> bool:
         """The plant has stepped a while: a few thousand states have crossed the link."""
         return network_link.link_counters(self.namespaces[0]).get('tx_packets', 0) > 3000
-
-    def finish(self, timeout_s: float = 120.0) -> int:
-        try:
-            return self.process.wait(timeout=timeout_s)
-        finally:
-            if self.process.poll() is None:
-                self.process.kill()
-            self._stderr.close()
 
     def analysis(self) -> dict:
         return json.loads((self.out / 'analysis.json').read_text())
 
     def link_record(self) -> dict:
         return json.loads((self.out / 'link.json').read_text())
-
-    def nodes_left(self) -> list[str]:
-        listed = subprocess.run(['pgrep', '-af', f'--ros-args .*{self.out}/params.yaml'], capture_output=True,
-                                text=True).stdout
-        return [line for line in listed.splitlines() if line.strip()]
 
 
 def left_behind(names) -> list[str]:

@@ -8,51 +8,20 @@ says what happened: 130 stopped by the user, 2 a configuration refused.
 import json
 import signal
 import subprocess
-import sys
-import time
-from pathlib import Path
 
 import pytest
+from launcher_process import LauncherProcess
 
 from skyhook_recording import BagReader
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
 
-class Launcher:
-    """The project's launcher as a process, its terminal output in a file."""
-
-    def __init__(self, out: Path, *args: str):
-        self.out = out
-        self.stderr_path = out.parent / f'{out.name}.stderr'
-        self._stderr = open(self.stderr_path, 'w')
-        self.process = subprocess.Popen([sys.executable, '-m', 'skyhook_bringup.launcher', '--out', str(out), *args],
-                                        stdout=subprocess.DEVNULL, stderr=self._stderr, text=True)
-
-    @property
-    def stderr(self) -> str:
-        return self.stderr_path.read_text()
-
-    def wait_for(self, condition, timeout_s: float, what: str) -> None:
-        deadline = time.monotonic() + timeout_s
-        while not condition():
-            assert self.process.poll() is None, f'the launcher ended before {what}:\n{self.stderr[-3000:]}'
-            assert time.monotonic() < deadline, f'{what} did not happen within {timeout_s} s:\n{self.stderr[-3000:]}'
-            time.sleep(0.05)
-
-    def wait_for_output(self, text: str, timeout_s: float = 30.0) -> None:
-        self.wait_for(lambda: text in self.stderr, timeout_s, f'"{text}" on the terminal')
+class Launcher(LauncherProcess):
+    """The launcher as a process, with what these tests look at."""
 
     def stepping(self) -> bool:
         return sum(f.stat().st_size for f in (self.out / 'bag').glob('*.mcap')) > 200_000
-
-    def finish(self, timeout_s: float = 120.0) -> int:
-        try:
-            return self.process.wait(timeout=timeout_s)
-        finally:
-            if self.process.poll() is None:
-                self.process.kill()
-            self._stderr.close()
 
     def kill_node(self, executable: str) -> None:
         """SIGKILL the rig's node of that executable (the way a crash ends it)."""
@@ -60,11 +29,6 @@ class Launcher:
                                 capture_output=True, text=True).stdout.split()
         assert listed, f'no {executable} process'
         subprocess.run(['kill', '-KILL', listed[0]], check=True)
-
-    def nodes_left(self) -> list[str]:
-        listed = subprocess.run(['pgrep', '-af', f'--ros-args .*{self.out}/params.yaml'], capture_output=True,
-                                text=True).stdout
-        return [line for line in listed.splitlines() if line.strip()]
 
     def tracebacks(self) -> dict:
         return {log.name: log.read_text()[-2000:] for log in (self.out / 'logs').glob('*.log')
