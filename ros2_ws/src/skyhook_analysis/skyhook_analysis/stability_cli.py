@@ -29,23 +29,15 @@ from skyhook_analysis.numerics.stability import (
     stability_map,
     stability_point,
 )
+from skyhook_common.command_line import OneLineParser, UsageError
 from skyhook_common.errors import EXIT_BAD_PARAMETER, ParameterError, require_non_negative, require_positive
 from skyhook_common.vehicle import QuarterCarParams
 
 PROG = 'skyhook-stability'
 
 
-class _UsageError(Exception):
-    """An argument argparse itself rejects (unknown option, not a number)."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        raise _UsageError(message)
-
-
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog=PROG, description=__doc__.split('\n\n')[0])
+    parser = OneLineParser(prog=PROG, description=__doc__.split('\n\n')[0])
     parser.add_argument('--model', default='paper', help='delay model: paper, force or coefficient (default paper)')
     parser.add_argument('--tau-s', type=float, default=0.075, help='transport delay, s (>= 0; default 0.075)')
     parser.add_argument('--freq-hz', type=float, default=10.6, help='excitation frequency, Hz (> 0; default 10.6)')
@@ -186,7 +178,7 @@ def main(argv=None) -> int:
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     try:
         args = build_parser().parse_args(argv)
-    except _UsageError as err:
+    except UsageError as err:
         print(f'{PROG}: error: {err}', file=sys.stderr)
         return EXIT_BAD_PARAMETER
     params = QuarterCarParams()

@@ -19,22 +19,14 @@ import re
 import sys
 
 from skyhook_campaign.spec import load_campaign
+from skyhook_common.command_line import OneLineParser, UsageError
 from skyhook_common.errors import EXIT_BAD_PARAMETER, EXIT_RUNTIME_FAILURE, ParameterError
 
 PROG = 'skyhook-campaign'
 
 
-class _UsageError(Exception):
-    """An argument argparse itself rejects."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        raise _UsageError(message)
-
-
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog=PROG, description=__doc__.split('\n\n')[0])
+    parser = OneLineParser(prog=PROG, description=__doc__.split('\n\n')[0])
     parser.add_argument('campaign', metavar='CAMPAIGN.yaml', help='the campaign file (docs/campaigns.md)')
     parser.add_argument('--out', required=True, help='output folder (a rerun into it resumes)')
     parser.add_argument('--workers', type=int, default=None,
@@ -73,7 +65,7 @@ def main(argv=None) -> int:
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     try:
         args = build_parser().parse_args(argv)
-    except _UsageError as err:
+    except UsageError as err:
         print(f'{PROG}: error: {err}', file=sys.stderr)
         return EXIT_BAD_PARAMETER
     from skyhook_campaign import plots
