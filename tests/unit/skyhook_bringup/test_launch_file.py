@@ -95,6 +95,12 @@ def test_arguments_reach_the_nodes(launch_file, tmp_path):
     assert (road['stepped_sine.freqs_hz'], road['stepped_sine.dwell_s']) == ([1.0, 5.0], [4.0])
 
 
+def test_the_predictor_gets_the_plants_damper_mode_from_the_plan(launch_file):
+    _, params = _run(launch_file, delay_model='coefficient', compensation='predictor')
+    controller = params['controller']
+    assert (controller['compensation'], controller['compensation_damper_mode']) == ('predictor', 'semi_active')
+
+
 def test_real_time_arguments_reach_the_loop_nodes_only(launch_file):
     nodes, params = _run(launch_file, rt_priority='50', rt_cpus='0', rt_threads='process', record='true')
     for node in ('road', 'plant', 'controller'):

@@ -109,3 +109,19 @@ def test_an_endless_road_is_refused_unless_the_plan_is_unbounded(tmp_path):
     with pytest.raises(LaunchError, match='no end'):
         plan_rig(load_parameters(path), endless)
     assert 'duration_s' not in plan_rig(load_parameters(path), endless, bounded=False).params['plant']
+
+
+def test_the_predictor_takes_the_plants_damper_mode_and_substeps_and_a_mismatch_is_refused(tmp_path):
+    path = tmp_path / 'p.yaml'
+    path.write_text(PARAMS)
+    predictor = {**delay_model_overrides('coefficient')}
+    predictor['controller'] = {**predictor['controller'], 'compensation': 'predictor'}
+    predictor['plant'] = {**predictor['plant'], 'substeps': 4}
+    controller = plan_rig(load_parameters(path), predictor).params['controller']
+    assert (controller['compensation_damper_mode'], controller['compensation_substeps']) == ('semi_active', 4)
+    plain = plan_rig(load_parameters(path), delay_model_overrides('coefficient')).params['controller']
+    assert 'compensation_damper_mode' not in plain     # without the predictor nothing is set
+    predictor['controller']['compensation_damper_mode'] = 'force'
+    with pytest.raises(LaunchError, match=r"controller: compensation_damper_mode = 'force' but the plant's "
+                                          r"damper_mode is 'semi_active'"):
+        plan_rig(load_parameters(path), predictor)

@@ -44,6 +44,7 @@ ARGUMENTS = [
     ('delay_model', 'paper', 'paper | force | coefficient | passive (no controller)'),
     ('tau_s', '0.01', 'transport delay, s'),
     ('law', 'skyhook_on_off', 'control law name'),
+    ('compensation', 'none', "the controller's delay compensation: none | predictor | phase_lead"),
     ('profile', '', 'road profile override: harmonic | stepped_sine | chirp | iso8608 | bump ("" = from config)'),
     ('freq_hz', '1.3', 'harmonic road frequency, Hz (with profile:=harmonic)'),
     ('freqs_hz', '', 'stepped-sine frequencies, Hz, e.g. "[1.0, 1.3, 5.0]" ("" = from config)'),
@@ -99,7 +100,7 @@ def _nodes(context):
         'road': {},
         'plant': {'mode': arg['mode'], 'damper_mode': damper_mode, 'duration_s': float(arg['duration_s'])},
         'controller': {'use_sim_time': True, 'law': arg['law'], 'tau_s': float(arg['tau_s']),
-                       'delay_applies_to': applies_to or 'command'},
+                       'delay_applies_to': applies_to or 'command', 'compensation': arg['compensation']},
     }
     record = arg['record'].lower() in ('true', '1', 'yes')
     overrides['analysis'] = {'use_sim_time': True, 'report_dir': os.path.abspath(arg['report_dir'])

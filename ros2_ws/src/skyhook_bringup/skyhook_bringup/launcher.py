@@ -42,6 +42,7 @@ from skyhook_bringup.rig_plan import (
 from skyhook_common.delay_models import MODEL_NAMES
 from skyhook_common.realtime import AUTO_PRIORITY, RT_THREADS, fifo_permitted
 from skyhook_common.topics import PLANT_STATE as PLANT_STATE_TOPIC
+from skyhook_controller.compensation import COMPENSATIONS
 
 READY_TIMEOUT_S = 60.0
 REPORT_TIMEOUT_S = 600.0   # the analysis node's report includes the offline numerics
@@ -158,6 +159,9 @@ def parse_args(argv):
                         help='delay model (default from the config: paper); passive runs no controller')
     parser.add_argument('--tau-s', type=float, default=None, help='controller transport delay, s')
     parser.add_argument('--law', default=None, help='control law (default from the config: skyhook_on_off)')
+    parser.add_argument('--compensation', choices=COMPENSATIONS, default=None,
+                        help='the controller\'s delay compensation (predictor: with the force or coefficient delay '
+                             'model; its plant model set from the plant\'s damper_mode and substeps)')
     parser.add_argument('--freqs-hz', type=float, nargs='+', default=None, help='stepped-sine frequencies, Hz')
     parser.add_argument('--dwell-s', type=float, default=None, help='dwell per frequency, s')
     parser.add_argument('--timeout-s', type=float, default=3600.0, help='stop the rig after this wall time, s')
@@ -269,6 +273,8 @@ def run(args, stops: StopRequests) -> int:
         overrides.setdefault('controller', {})['tau_s'] = args.tau_s
     if args.law:
         overrides.setdefault('controller', {})['law'] = args.law
+    if args.compensation:
+        overrides.setdefault('controller', {})['compensation'] = args.compensation
     if args.freqs_hz:
         overrides.setdefault('road', {}).update({'profile': 'stepped_sine', 'stepped_sine.freqs_hz': args.freqs_hz})
     if args.dwell_s:

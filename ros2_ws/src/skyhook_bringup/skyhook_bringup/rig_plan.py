@@ -29,6 +29,7 @@ from skyhook_common.parameter_names import (
     node_names,
     node_parameter_names,
 )
+from skyhook_plant.parameters import PLANT as PLANT_PARAMETERS
 
 DEFAULT_CONFIG = 'paper.yaml'
 
@@ -297,4 +298,24 @@ def plan_rig(params: dict, overrides: Mapping[str, Mapping] = (), record: bool =
     for node, counts in reader_counts([spec.name for spec in nodes], extra_readers).items():
         for name, count in counts.items():
             params[node].setdefault(name, count)
+    if with_controller:
+        _match_predictor_to_plant(params[CONTROLLER.name], params[PLANT.name])
     return RigPlan(nodes, params, duration_s, record, with_controller)
+
+
+#: the controller's predictor parameter -> the plant parameter it must equal
+PREDICTOR_PLANT_SETTINGS = {'compensation_damper_mode': 'damper_mode', 'compensation_substeps': 'substeps'}
+
+
+def _match_predictor_to_plant(controller: dict, plant: dict) -> None:
+    """With compensation: predictor, the controller's model of the plant takes the plant's
+    damper_mode and substeps; one given that differs from the plant's is refused."""
+    if controller.get('compensation') != 'predictor':
+        return
+    defaults = {p.name: p.default for p in PLANT_PARAMETERS.parameters}
+    for name, plant_name in PREDICTOR_PLANT_SETTINGS.items():
+        value = plant.get(plant_name, defaults[plant_name])
+        if name in controller and controller[name] != value:
+            raise LaunchError(f"controller: {name} = {controller[name]!r} but the plant's {plant_name} is "
+                              f'{value!r}: the predictor would model another plant (leave it out: the plan sets it)')
+        controller[name] = value
