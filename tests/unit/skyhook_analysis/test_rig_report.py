@@ -82,6 +82,10 @@ def test_warnings_name_what_made_the_run_differ_from_the_configured_loop(measure
                         offline_reference=False, node_status=status).read_text()
     assert text.count('**Warning:**') == 3
     assert run_warnings({'skyhook_plant: plant': {'fallback_steps': '0', 'late_commands': '0'}}) == []
+    live = {'skyhook_controller: controller': {'live_changes': 'tau_s = 0.02 from the state after t = 3.0 s'}}
+    assert run_warnings(live) == ["the controller's parameters were changed during the run (tau_s = 0.02 from the "
+                                  'state after t = 3.0 s): the offline references (replica, DDE, averaging) use the '
+                                  'start-up values']
 
 
 def test_the_report_says_how_the_loop_was_scheduled_and_warns_once_of_a_refused_priority(measured, tmp_path):

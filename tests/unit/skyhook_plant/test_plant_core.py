@@ -119,3 +119,13 @@ def test_interpolation_does_not_depend_on_how_much_road_has_arrived():
             x, v = road.sample(k * 1_000_000 * 1e-9)
             lagging.append(k * 1_000_000, float(x), float(v))
         assert full.evaluate(t) == lagging.evaluate(t), t
+
+
+def test_a_live_fallback_zeta_changes_the_fail_safe_damper_and_a_bad_one_changes_nothing():
+    params = QuarterCarParams()
+    core = PlantCore(params, PlantConfig(damper_mode='force'))
+    core.set_fallback_zeta(0.4)
+    assert core.damper_hold(None, None, fallback=True) == (0.0, params.damping_from_ratio(0.4))
+    with pytest.raises(ParameterError, match='fallback_zeta'):
+        core.set_fallback_zeta(-0.1)
+    assert core.config.fallback_zeta == 0.4

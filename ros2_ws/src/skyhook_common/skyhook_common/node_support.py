@@ -10,7 +10,7 @@ import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterEvent
+from rcl_interfaces.msg import ParameterEvent, SetParametersResult
 from rclpy.duration import Duration
 from rclpy.qos import qos_profile_parameter_events
 from rclpy.signals import SignalHandlerOptions
@@ -86,6 +86,35 @@ class ParameterAnnouncer:
         event.changed_parameters = [parameter.to_parameter_msg()
                                     for _, parameter in sorted(node.get_parameters_by_prefix('').items())]
         self.publisher.publish(event)
+
+
+class LiveParameters:
+    """Run-time changes of a node's live parameters (`ros2 param set`), checked as at start-up.
+
+    rclpy itself refuses a read-only parameter. For a live one, each value is checked by
+    its spec (ParameterError's one line is the refusal's reason), then `apply({name:
+    value})` gets every value of the request at once; it may refuse with ParameterError
+    too, and must change nothing then. The node serves its parameter services in its own
+    loop (ServiceResponder), so `apply` runs there, between two steps.
+    """
+
+    def __init__(self, node, specs, apply):
+        self._specs = tuple(specs)
+        self._apply = apply
+        node.add_on_set_parameters_callback(self._on_set)
+
+    def _on_set(self, parameters) -> SetParametersResult:
+        values = {}
+        try:
+            for parameter in parameters:
+                spec = next((s.get(parameter.name) for s in self._specs if s.get(parameter.name)), None)
+                if spec is None or spec.read_only:     # declared ones are refused by rclpy; this is for the rest
+                    raise ParameterError(parameter.name, parameter.value, 'cannot be set at run time')
+                values[parameter.name] = spec.check(parameter.value)
+            self._apply(values)
+        except ParameterError as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        return SetParametersResult(successful=True)
 
 
 class ProgressReporter:

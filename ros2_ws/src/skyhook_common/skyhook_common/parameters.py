@@ -31,7 +31,9 @@ class Parameter:
         minimum, maximum: bounds of a number (or of each element of a list); None = open.
         exclusive_minimum, exclusive_maximum: the bound itself is not allowed.
         infinite_as_zero: the library's value for 0 is infinity (e.g. "0 = no end").
-        read_only: read at start-up only (a change at run time has no effect).
+        read_only: read at start-up only: `ros2 param set` is refused (rclpy's read-only
+            descriptor). False: settable at run time, checked as at start-up and applied by
+            the node (node_support.LiveParameters).
         checked_by: where a rule the spec cannot express is checked (shown in the docs).
     """
 
@@ -132,6 +134,10 @@ class ParameterSpec:
         """The parameters' names, in declaration order."""
         return tuple(self._by_name)
 
+    def get(self, name: str) -> Parameter | None:
+        """The parameter of that name, or None."""
+        return self._by_name.get(name)
+
     def declare(self, node) -> dict:
         """Declare every parameter on `node` (an rclpy Node) and return {name: checked value}.
 
@@ -169,7 +175,8 @@ class ParameterSpec:
                 default = '[' + ', '.join(_scalar_text(v) for v in default) + ']'
             else:
                 default = _scalar_text(default)
-            text = p.description + (' (0 = no end)' if p.infinite_as_zero else '')
+            text = (p.description + (' (0 = no end)' if p.infinite_as_zero else '')
+                    + ('; settable at run time' if not p.read_only else ''))
             rows.append(f'| `{p.name}` | {p.type_name} | `{default}` | {p.unit} | {p.allowed()} | '
                         f'{text.replace("|", "/")} |')
         return '\n'.join(rows) + '\n'

@@ -63,7 +63,7 @@ class ControllerCore:
         self._coefficient_law = law.output == 'coefficient'
         self._delay_command = delay.applies_to == 'command'
         self._passthrough = delay.effective_tau_ns == 0 and not delay.jitter_periods and not delay.drop_probability
-        self._initial_coeff = {'c_min': vehicle.c_min, 'c_max': vehicle.c_max, 'zero': 0.0}[delay.initial_command]
+        self._initial_coeff = _initial_coefficient(vehicle, delay.initial_command)
         self._last_stamp_ns: int | None = None
         self._restart_jump_ns = round(restart_jump_back_s * 1e9)
         self._last_state = None          # the last state answered, and its answer (for a re-send)
@@ -94,6 +94,32 @@ class ControllerCore:
         delay = self.delay
         return (f'law {self.law.describe()}, tau {delay.effective_tau_s:g} s ({delay.delay_periods} periods), '
                 f'delay applies to {delay.applies_to}, compensation {self.compensation_description()}')
+
+    def retune(self, law: Law | None = None, delay: DelayConfig | None = None) -> None:
+        """From the next state on, a new law (same kind, its history fresh) or a new tau or
+        initial command.
+
+        The entries already in the delay queue keep their release times, as on a real
+        link: after a shorter tau what is in flight is released at once (the newest due
+        wins), after a longer one the last released value is held until the first new
+        entry is due (from tau = 0 on, the initial command fills that gap).
+
+        Raises:
+            ParameterError: tau changes while a compensation runs (its model is built for
+                one tau); nothing changes then.
+        """
+        if delay is not None and self.compensation.enabled and delay.effective_tau_ns != self.delay.effective_tau_ns:
+            raise ParameterError('tau_s', delay.tau_s, f'cannot change at run time with compensation '
+                                 f'{self.compensation.kind} (its model is built for one tau)')
+        if law is not None:
+            self.law = law
+            self._law_command = law.command
+        if delay is not None:
+            self.delay = delay
+            self.queue.delay_ns = delay.effective_tau_ns
+            self._tau_ns = delay.effective_tau_ns
+            self._passthrough = delay.effective_tau_ns == 0 and not delay.jitter_periods and not delay.drop_probability
+            self._initial_coeff = _initial_coefficient(self.vehicle, delay.initial_command)
 
     @property
     def last_stamp_ns(self) -> int | None:
@@ -235,3 +261,8 @@ class ControllerCore:
             return self._initial_coeff * vr, vr
         vr_led = self._leads[0](vr_delayed)
         return out * vr_led, vr_led
+
+
+def _initial_coefficient(vehicle: QuarterCarParams, initial_command: str) -> float:
+    """The damping coefficient of the initial command, N s/m."""
+    return {'c_min': vehicle.c_min, 'c_max': vehicle.c_max, 'zero': 0.0}[initial_command]

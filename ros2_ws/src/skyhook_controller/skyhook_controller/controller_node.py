@@ -14,6 +14,7 @@ first state when no answer came) gets the same answer again, without a second st
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -30,6 +31,7 @@ from skyhook_common.node_support import (
     OK,
     WARN,
     DiagnosticsPublisher,
+    LiveParameters,
     ParameterAnnouncer,
     PeerWatch,
     enter_realtime,
@@ -76,9 +78,10 @@ class ControllerNode(Node):
         p = PARAMETERS.declare(self)
         self.vehicle = vehicle_from(p)
         cls = law_class(p['law'])
-        law_values = law_parameters(p['law'], cls).declare(self)
+        law_spec = law_parameters(p['law'], cls)
+        self.law_values = law_spec.declare(self)
         refuse_unknown_parameters(self)
-        self.law = cls(self.vehicle, **law_values)
+        self.law = cls(self.vehicle, **self.law_values)
         self.delay = DelayConfig(tau_s=p['tau_s'], period_s=p['period_s'], applies_to=p['delay_applies_to'],
                                  initial_command=p['initial_command'], jitter_s=p['delay_jitter_s'],
                                  drop_probability=p['delay_drop_probability'], seed=p['delay_seed'])
@@ -102,6 +105,8 @@ class ControllerNode(Node):
         self.diagnostics_pub = DiagnosticsPublisher(self, 'skyhook_controller: controller', diagnostics_period_s)
         self.service_responder = ServiceResponder(self)
         self.parameter_announcer = ParameterAnnouncer(self)
+        self.live_changes: list[str] = []
+        self.live_parameters = LiveParameters(self, (PARAMETERS, law_spec), self.apply_live)
         measure_age = p['measure_state_age']
         self.clock_sub = (self.create_subscription(Clock, topics.CLOCK, ignore,
                                                    QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
@@ -229,6 +234,33 @@ class ControllerNode(Node):
         self.last_answer = answer = (stamp_ns, *command)
         return answer
 
+    def apply_live(self, values: dict) -> None:
+        """A `ros2 param set` of tau_s, initial_command or law parameters: from the next state on.
+
+        Raises:
+            ParameterError: the new values do not make a valid delay or law (nothing changes).
+        """
+        delay = law = None
+        delay_values = {k: v for k, v in values.items() if k in ('tau_s', 'initial_command')}
+        law_values = {k: v for k, v in values.items() if k not in delay_values}
+        if delay_values:
+            delay = dataclasses.replace(self.delay, **delay_values)
+        if law_values:
+            law = type(self.law)(self.vehicle, **{**self.law_values, **law_values})
+        self.core.retune(law=law, delay=delay)
+        if delay is not None:
+            self.delay = delay
+            if delay.rounding_warning:
+                self.get_logger().warning(delay.rounding_warning)
+        if law is not None:
+            self.law = law
+            self.law_values.update(law_values)
+        text = ', '.join(f'{k} = {v!r}' for k, v in values.items())
+        last = self.core.last_stamp_ns
+        when = f'from the state after t = {last * 1e-9:.6f} s' if last is not None else 'from the first state'
+        self.live_changes.append(f'{text} {when}')
+        self.get_logger().info(f'live change: {text}, {when}: {self.core.describe()}')
+
     def restarted(self, stamp_ns: int) -> None:
         """Sim time jumped back by more than restart_jump_back_s: a new run (plant restarted, replay)."""
         self.restarts += 1
@@ -322,6 +354,7 @@ class ControllerNode(Node):
             ('injected_drops', self.core.queue.dropped),
             ('state_age_last_s', repr(self.age_last_s)),
             ('state_age_max_s', repr(self.age_max_s)),
+            ('live_changes', '; '.join(self.live_changes) or 'none'),
         ]
         return values + self.realtime.status_values() + self.rejects.as_key_values()
 

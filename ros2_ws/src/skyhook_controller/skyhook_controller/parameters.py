@@ -26,11 +26,13 @@ CONTROLLER = ParameterSpec('controller', [
     *VEHICLE_PARAMETERS,
     Parameter('law', 'skyhook_on_off', 'control law: a registered name, an entry point of skyhook_controller.laws, '
               'or module:Class', checked_by='a known law'),
-    Parameter('tau_s', 0.01, 'transport delay (rounded to whole control periods)', 's', **NON_NEGATIVE),
+    Parameter('tau_s', 0.01, 'transport delay (rounded to whole control periods); a change acts on the states after '
+              'it, the commands in flight keep their delay', 's', **NON_NEGATIVE, read_only=False),
     Parameter('period_s', 0.001, 'control period h', 's', **POSITIVE, checked_by='whole ns'),
     Parameter('delay_applies_to', 'relative_velocity', 'relative_velocity: the paper\'s model, switching on the '
               'current state; command: the whole command is delayed', choices=DELAY_APPLIES_TO),
-    Parameter('initial_command', 'c_min', 'sent until the delay queue has filled', choices=INITIAL_COMMANDS),
+    Parameter('initial_command', 'c_min', 'sent until the delay queue has filled', choices=INITIAL_COMMANDS,
+              read_only=False),
     Parameter('delay_jitter_s', 0.0, 'robustness tests: extra random delay up to this', 's', **NON_NEGATIVE),
     Parameter('delay_drop_probability', 0.0, 'robustness tests: probability an entry is lost', minimum=0.0,
               maximum=1.0, exclusive_maximum=True),
@@ -71,7 +73,7 @@ CONTROLLER = ParameterSpec('controller', [
 
 def law_parameters(law_name: str, cls: type[Law]) -> ParameterSpec:
     """The parameters of one law (declared by the node once `law` is known)."""
-    return ParameterSpec('controller', [Parameter(name, default, f'{law_name} law parameter')
+    return ParameterSpec('controller', [Parameter(name, default, f'{law_name} law parameter', read_only=False)
                                         for name, default in cls.parameters.items()])
 
 

@@ -22,14 +22,15 @@ PLANT = ParameterSpec('plant', [
     Parameter('damper_mode', 'force', 'force: apply F as commanded; semi_active: apply c = F / vr to the current '
               'stroke within [c_min, c_max]; passive: no controller, fixed passive_zeta', choices=DAMPER_MODES),
     Parameter('passive_zeta', 0.15, "damping ratio of the fixed damper in 'passive' mode", **NON_NEGATIVE),
-    Parameter('fallback_zeta', 0.15, 'fail-safe damping ratio when commands stop', **NON_NEGATIVE),
+    Parameter('fallback_zeta', 0.15, 'fail-safe damping ratio when commands stop', **NON_NEGATIVE, read_only=False),
     Parameter('mode', 'lockstep', 'lockstep: wait for the command answering each state; realtime: paced by the '
               'wall clock', choices=PLANT_MODES),
     Parameter('rate_factor', 1.0, 'realtime only: sim seconds per wall second', **POSITIVE),
     Parameter('duration_s', 0.0, 'sim time to run (0 = until the road ends)', 's', **NON_NEGATIVE),
     Parameter('clock_every_n', 1, f'publish {CLOCK} every n-th step', minimum=1),
     Parameter('publish_signals', True, f'publish {PLANT_SIGNALS} every step'),
-    Parameter('command_timeout_s', 1.0, 'wall time to wait for a command before falling back', 's', **POSITIVE),
+    Parameter('command_timeout_s', 1.0, 'wall time to wait for a command before falling back', 's', **POSITIVE,
+              read_only=False),
     Parameter('first_command_timeout_s', 30.0, 'lockstep: wall time to wait for the answer to a run\'s first state '
               'before falling back (DDS may still be matching the controller\'s command writer to this plant)', 's',
               **POSITIVE),

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import bisect
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from skyhook_common.errors import ParameterError, require_non_negative, require_positive
 from skyhook_common.stamps import NS_PER_S
@@ -179,6 +179,11 @@ class PlantCore:
     @property
     def time_ns(self) -> int:
         return self.step_index * self._period_ns
+
+    def set_fallback_zeta(self, fallback_zeta: float) -> None:
+        """A new fail-safe damping ratio from the next step on (ParameterError if invalid)."""
+        self.config = replace(self.config, fallback_zeta=fallback_zeta)
+        self.fallback_coeff = self.params.damping_from_ratio(self.config.fallback_zeta)
 
     @property
     def next_time_ns(self) -> int:

@@ -96,6 +96,7 @@ class PlantLoop:
             realtime: report when it is ('observer_lagging', 'observer_caught_up').
 
     Attributes:
+        command_timeout_s: settable between steps (the plant's live parameter).
         spin_s: realtime: how much of each wait for the step's deadline is spent spinning;
             0 at SCHED_FIFO priority, where the sleep itself is precise and a spinning
             loop would starve the rest of the machine.
@@ -115,7 +116,7 @@ class PlantLoop:
         self._needs_command = needs_command
         self._publish_signals = publish_signals
         self._clock_every_n = clock_every_n
-        self._command_timeout_s = command_timeout_s
+        self.command_timeout_s = command_timeout_s
         self._first_command_timeout_s = command_timeout_s if first_command_timeout_s is None \
             else first_command_timeout_s
         self._command_resend_s = command_resend_s
@@ -207,7 +208,7 @@ class PlantLoop:
                     last_command_wall = time.monotonic()
                 elif last_command is not None:
                     self.counts['missing_commands'] += 1
-                if time.monotonic() - last_command_wall > self._command_timeout_s:
+                if time.monotonic() - last_command_wall > self.command_timeout_s:
                     if not self.fallback:
                         self._enter_fallback(t_ns)
                         if self._stop_on_command_timeout:
@@ -336,7 +337,7 @@ class PlantLoop:
                 now = time.monotonic()
                 if deadline is None:
                     first = self._answered_ns is None
-                    deadline = now + (self._first_command_timeout_s if first else self._command_timeout_s)
+                    deadline = now + (self._first_command_timeout_s if first else self.command_timeout_s)
                     if first and self._command_resend_s > 0:
                         resend_at = now + self._command_resend_s
                 elif resend_at is not None and now >= resend_at and now < deadline:

@@ -22,6 +22,7 @@ from skyhook_common.node_support import (
     OK,
     WARN,
     DiagnosticsPublisher,
+    LiveParameters,
     ParameterAnnouncer,
     enter_realtime,
     flush_publishers,
@@ -96,6 +97,8 @@ class PlantNode(Node):
         self._diagnostics = DiagnosticsPublisher(self, 'skyhook_plant: plant')
         self._service_responder = ServiceResponder(self)
         self._parameter_announcer = ParameterAnnouncer(self)
+        self._live_changes: list[str] = []
+        self._live_parameters = LiveParameters(self, (PARAMETERS,), self._apply_live)
 
         # Per-step messages go in and out as bytes (wire.py): no message objects per step.
         self._clock_wire = ClockWire(serialize_message(Clock()))
@@ -137,6 +140,16 @@ class PlantNode(Node):
         status = loop.run(end_ns, realtime=self._mode == 'realtime')
         self._finish(status, time.monotonic() - wall_start)
         return status
+
+    def _apply_live(self, values: dict) -> None:
+        """A `ros2 param set` of fallback_zeta or command_timeout_s: from the next step on."""
+        if 'fallback_zeta' in values:
+            self._core.set_fallback_zeta(values['fallback_zeta'])
+        if 'command_timeout_s' in values:
+            self._command_timeout_s = self._loop.command_timeout_s = values['command_timeout_s']
+        text = ', '.join(f'{k} = {v!r}' for k, v in values.items())
+        self._live_changes.append(f'{text} at t = {self._core.time_ns * 1e-9:.6f} s')
+        self.get_logger().info(f'live change: {text}, from the step at t = {self._core.time_ns * 1e-9:.6f} s on')
 
     # ---- PlantTransport over the ROS graph ----------------------------------------
 
@@ -257,6 +270,7 @@ class PlantNode(Node):
                    ('observer_lag_s', f'{lag[1] * 1e-9:.6f}' if lag else '0'),
                    ('observer_hold_s', f'{loop.observer_hold_s:.3f}'),
                    ('observers_stalled', ' '.join(self._observers.progress.stalled) or 'none')]
+        values += [('live_changes', '; '.join(self._live_changes) or 'none')]
         values += [('clock_publishers', self.count_publishers(CLOCK)),
                    ('command_publishers', self._command_sub.get_publisher_count())]
         return values + self._realtime.status_values() + self._rejects.as_key_values()

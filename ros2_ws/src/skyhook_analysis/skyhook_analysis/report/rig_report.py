@@ -135,6 +135,11 @@ def run_warnings(node_status: dict) -> list[str]:
         if text != 'none':
             refused.setdefault(text, []).append(node)
     warnings += [f'{", ".join(nodes)}: {text}' for text, nodes in refused.items()]
+    for node in ('plant', 'controller'):
+        changes = node_status.get(LOOP_STATUS[node], {}).get('live_changes', 'none')
+        if changes != 'none':
+            warnings.append(f'the {node}\'s parameters were changed during the run ({changes}): the offline '
+                            'references (replica, DDE, averaging) use the start-up values')
     return warnings
 
 
