@@ -4,8 +4,10 @@ signals, diagnostics. (rclpy side; the rules themselves live in the plain module
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
+import threading
 import time
 
 import rclpy
@@ -25,6 +27,8 @@ from skyhook_common.topics import DIAGNOSTICS, OBSERVER_PROGRESS
 
 #: the command line rclpy was initialized with (init_ros), whose ROS arguments gave the parameters
 _ros_argv: list[str] | None = None
+#: longest wait for rclpy's and the middleware's teardown at a node's exit, s
+TEARDOWN_TIMEOUT_S = 10.0
 
 
 class StopFlag:
@@ -217,12 +221,14 @@ def run_node(node_factory, args=None, startup_errors=(), runtime_errors=(),
     """
     stop = init_ros(args)
     node = None
+    status = EXIT_RUNTIME_FAILURE      # what a hung teardown exits with unless the run said otherwise
     try:
         try:
             node = node_factory(stop)
         except (ParameterError, *startup_errors) as err:
             print(f'error: {err}', file=sys.stderr, flush=True)
-            return EXIT_BAD_PARAMETER
+            status = EXIT_BAD_PARAMETER
+            return status
         try:
             status = int(node.run() or 0)
         except runtime_errors as err:
@@ -233,10 +239,23 @@ def run_node(node_factory, args=None, startup_errors=(), runtime_errors=(),
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         return status
     finally:
+        watchdog = threading.Timer(TEARDOWN_TIMEOUT_S, _teardown_hung, args=(status,))
+        watchdog.daemon = True
+        watchdog.start()
         if node is not None:
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
+        watchdog.cancel()
+
+
+def _teardown_hung(status: int) -> None:
+    """The teardown (destroy_node, rclpy.shutdown) hangs, as seen rarely after a run: the run is
+    over and its results are out, so exit with the run's code instead of hanging the rig
+    that waits for this process."""
+    print(f'warning: the middleware\'s teardown took more than {TEARDOWN_TIMEOUT_S:g} s; exiting without it',
+          file=sys.stderr, flush=True)
+    os._exit(status)
 
 
 class DiagnosticsPublisher:

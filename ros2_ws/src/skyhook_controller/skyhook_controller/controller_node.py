@@ -35,6 +35,7 @@ from skyhook_common.node_support import (
     ParameterAnnouncer,
     PeerWatch,
     enter_realtime,
+    flush_publishers,
     refuse_unknown_parameters,
     run_node,
 )
@@ -175,6 +176,8 @@ class ControllerNode(Node):
         for stamp_ns, state in self.state_sequence.drop_held():   # stamped where the plant never came
             self.reject(OUT_OF_SEQUENCE, stamp_ns, state)
         self.publish_diagnostics()
+        # What the recorder and the analysis have not acknowledged yet must not go with this process.
+        flush_publishers([self.command_pub, self.diagnostics_pub.publisher], logger=self.get_logger())
         self.get_logger().info(f'controller done ({end_reason or "stopped by " + stop.signal_name}): '
                                f'{self.received} states, {self.sent} commands, {self.superseded} superseded, '
                                f'{self.rejects.total} rejected')
