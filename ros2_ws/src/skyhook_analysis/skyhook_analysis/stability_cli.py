@@ -12,7 +12,6 @@ line on stderr naming it and what is allowed, exit code 2.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
@@ -29,14 +28,14 @@ from skyhook_analysis.numerics.stability import (
     stability_map,
     stability_point,
 )
-from skyhook_common.command_line import OneLineParser, UsageError
+from skyhook_common.command_line import OneLineParser
 from skyhook_common.errors import EXIT_BAD_PARAMETER, ParameterError, require_non_negative, require_positive
 from skyhook_common.vehicle import QuarterCarParams
 
 PROG = 'skyhook-stability'
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser() -> OneLineParser:
     parser = OneLineParser(prog=PROG, description=__doc__.split('\n\n')[0])
     parser.add_argument('--model', default='paper', help='delay model: paper, force or coefficient (default paper)')
     parser.add_argument('--tau-s', type=float, default=0.075, help='transport delay, s (>= 0; default 0.075)')
@@ -176,10 +175,8 @@ def _run_map(params, args, options):
 
 def main(argv=None) -> int:
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    try:
-        args = build_parser().parse_args(argv)
-    except UsageError as err:
-        print(f'{PROG}: error: {err}', file=sys.stderr)
+    args = build_parser().parse_or_report(argv)
+    if args is None:
         return EXIT_BAD_PARAMETER
     params = QuarterCarParams()
     try:

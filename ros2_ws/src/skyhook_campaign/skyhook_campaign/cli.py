@@ -13,19 +13,18 @@ naming the key, exit code 2, before any work starts.
 
 from __future__ import annotations
 
-import argparse
 import os
 import re
 import sys
 
 from skyhook_campaign.spec import load_campaign
-from skyhook_common.command_line import OneLineParser, UsageError
+from skyhook_common.command_line import OneLineParser
 from skyhook_common.errors import EXIT_BAD_PARAMETER, EXIT_RUNTIME_FAILURE, ParameterError
 
 PROG = 'skyhook-campaign'
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser() -> OneLineParser:
     parser = OneLineParser(prog=PROG, description=__doc__.split('\n\n')[0])
     parser.add_argument('campaign', metavar='CAMPAIGN.yaml', help='the campaign file (docs/campaigns.md)')
     parser.add_argument('--out', required=True, help='output folder (a rerun into it resumes)')
@@ -63,10 +62,8 @@ def _client(args):
 
 def main(argv=None) -> int:
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    try:
-        args = build_parser().parse_args(argv)
-    except UsageError as err:
-        print(f'{PROG}: error: {err}', file=sys.stderr)
+    args = build_parser().parse_or_report(argv)
+    if args is None:
         return EXIT_BAD_PARAMETER
     from skyhook_campaign import plots
     from skyhook_campaign.runner import run_campaign

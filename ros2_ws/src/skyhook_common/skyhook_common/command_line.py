@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 
 class UsageError(Exception):
@@ -15,3 +16,11 @@ class OneLineParser(argparse.ArgumentParser):
 
     def error(self, message):
         raise UsageError(message)
+
+    def parse_or_report(self, argv=None):
+        """The parsed arguments, or None after printing `PROG: error: ...` (the caller exits 2)."""
+        try:
+            return self.parse_args(argv)
+        except UsageError as err:
+            print(f'{self.prog}: error: {err}', file=sys.stderr)
+            return None

@@ -208,6 +208,7 @@ class Recorder(Node):
                 topic.single_publisher = False   # for good: drop what interleaving made look lost
                 self.gaps.lost.pop(name, None)
                 self.gaps.before_first.pop(name, None)
+        newest_state = None
         for log_time_ns, message in self.clock.order(batch):
             topic = self.topics[message.topic]
             if topic.bag_id is None:
@@ -215,7 +216,9 @@ class Recorder(Node):
             self.gaps.see(topic.name, message.sequence, topic.single_publisher)
             self.writer.write(topic.bag_id, log_time_ns, message.data, message.source_ns, message.sequence)
             if message.topic == PLANT_STATE:
-                self._note_state(message.data)
+                newest_state = message.data
+        if newest_state is not None:     # the progress report needs the round's newest state only
+            self._note_state(newest_state)
         return len(batch)
 
     def _note_state(self, data: bytes) -> None:
