@@ -1,10 +1,11 @@
 """Back-pressure: an observer stopped mid-run (SIGSTOP) loses nothing in lockstep.
 
-The recorder is frozen for a few seconds while the lockstep plant runs, with the plant's
-writer history and the recorder's reader history cut to DEPTH messages, so the plant
-would run further ahead than the history holds. With `observer_max_lag_s` the plant holds
-until the recorder catches up, and the bag has every step; without it (the control case)
-the recorder loses messages, so the first test can fail.
+The recorder is frozen while the lockstep plant runs, with the plant's writer history and
+the recorder's reader history cut to DEPTH messages. With `observer_max_lag_s` the plant
+holds until the recorder catches up, and the bag has every step. Without it (the control
+case) the recorder stays frozen until the plant is twice DEPTH steps further on, so the
+history cannot hold what it missed: the recorder loses messages and counts them, which
+shows that the first test can fail.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import time
 
 import pytest
 from rig_fixture import Rig
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import TimeReference
 from topic_probe import TopicProbe
 
@@ -24,19 +26,25 @@ from skyhook_recording import BagReader
 
 pytestmark = pytest.mark.integration
 
-DEPTH = 1000              # messages of history on both sides
-SIM_S = 8.0
-FROZEN_S = 3.0            # the stimulus: how long the recorder is stopped
+DEPTH = 2000              # messages of history on both sides: past the road's 0.5 s lead and the 256-step look
+SIM_S = 10.0
+FROZEN_S = 3.0            # the stimulus with the bound on: how long the recorder is stopped
+OVERRUN_S = 2 * DEPTH * 1e-3   # without it: the sim time the plant runs on while the recorder is stopped
 ROAD = {'profile': 'harmonic', 'harmonic.freq_hz': 2.0, 'harmonic.amplitude_m': 0.01,
         'harmonic.duration_s': SIM_S + 1.0}
 
 
 def run_with_frozen_recorder(logs, observer_max_lag_s: float):
-    """The recorded passive rig with the recorder SIGSTOPped for FROZEN_S once it has recorded 1 s."""
+    """The recorded passive rig with the recorder SIGSTOPped once it has recorded 1 s.
+
+    With the bound on, it stays stopped for FROZEN_S (the plant holds meanwhile); with it
+    off, until the plant's clock is OVERRUN_S further on.
+    """
     overrides = {'plant': {'damper_mode': 'passive', 'duration_s': SIM_S, 'history_depth': DEPTH,
                            'observer_max_lag_s': observer_max_lag_s},
                  'recorder': {'qos_depth': DEPTH}, 'road': ROAD}
-    with TopicProbe({OBSERVER_PROGRESS: TimeReference}) as probe, Rig(logs, overrides, record=True) as rig:
+    probe_topics = {OBSERVER_PROGRESS: TimeReference, CLOCK: Clock}
+    with TopicProbe(probe_topics) as probe, Rig(logs, overrides, record=True) as rig:
         rig.start()
         recorder = rig['recorder']
 
@@ -47,7 +55,12 @@ def run_with_frozen_recorder(logs, observer_max_lag_s: float):
         assert probe.wait_for(lambda: recorded_past(1.0), 60.0), rig.tail()
         recorder.send(signal.SIGSTOP)
         try:
-            time.sleep(FROZEN_S)
+            if observer_max_lag_s > 0.0:
+                time.sleep(FROZEN_S)
+            else:
+                frozen_at_ns = stamp_to_ns(probe.messages[CLOCK][-1].clock)
+                assert probe.wait_for(lambda: stamp_to_ns(probe.messages[CLOCK][-1].clock)
+                                      > frozen_at_ns + OVERRUN_S * 1e9, 120.0), rig.tail()
         finally:
             recorder.send(signal.SIGCONT)
         assert rig.wait_for_plant(120.0) == 0, rig.tail()
