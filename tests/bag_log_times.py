@@ -22,7 +22,7 @@ from skyhook_common import topics as rig
 STORE = get_typestore(Stores.ROS2_JAZZY)
 # Rig topics every message of which is stamped at its sim time (design.md's stamp table).
 TIMED_TOPICS = {rig.ROAD_PROFILE, rig.PLANT_STATE, rig.PLANT_SIGNALS, rig.DAMPER_COMMAND,
-                rig.ANALYSIS_TRANSMISSIBILITY, rig.ANALYSIS_RIDE}
+                rig.ANALYSIS_TRANSMISSIBILITY, rig.ANALYSIS_RIDE, rig.DWELL_VERDICT}
 
 
 def has_header(msgtype: str) -> bool:

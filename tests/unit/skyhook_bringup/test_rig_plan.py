@@ -125,3 +125,18 @@ def test_the_predictor_takes_the_plants_damper_mode_and_substeps_and_a_mismatch_
     with pytest.raises(LaunchError, match=r"controller: compensation_damper_mode = 'force' but the plant's "
                                           r"damper_mode is 'semi_active'"):
         plan_rig(load_parameters(path), predictor)
+
+
+def test_dwells_that_end_when_measured_need_the_analysis_and_a_lockstep_plant(tmp_path):
+    path = tmp_path / 'p.yaml'
+    path.write_text(PARAMS)
+    measured = {'road': {'stepped_sine.end_when_measured': True}}
+    lockstep = plan_rig(load_parameters(path), measured)
+    assert lockstep.params['road']['stepped_sine.end_when_measured'] is True and lockstep.notes == []
+    assert lockstep.params['plant']['duration_s'] == 10.0      # the longest road; the road ends it sooner
+    with pytest.raises(LaunchError, match='end_when_measured needs the live analysis'):
+        plan_rig(load_parameters(path), measured, with_analysis=False)
+    realtime = plan_rig(load_parameters(path), {**measured, 'plant': {'mode': 'realtime'}})
+    assert realtime.params['road']['stepped_sine.end_when_measured'] is False
+    assert realtime.notes == ['the realtime plant runs every dwell to its stepped_sine.dwell_s (ending dwells when '
+                              'measured needs the lockstep plant)']

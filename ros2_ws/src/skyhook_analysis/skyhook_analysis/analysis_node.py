@@ -5,8 +5,10 @@ A thin shell around live_analysis.LiveAnalyzer: it takes /road/profile, /plant/s
 the analyzer, and publishes each measured dwell on /analysis/transmissibility with the
 averaging prediction for the model the plant and controller actually run (read from
 their ROS parameters, or from /analysis/rig_configuration when a bag is replayed),
-ride metrics on /analysis/ride and its status on /diagnostics. When the plant has gone
-(or on SIGINT/SIGTERM) it measures what is left and writes the report.
+ride metrics on /analysis/ride, its verdict on the dwell in progress on
+/analysis/dwell_verdict (a road with end_when_measured ends its dwells by it) and its
+status on /diagnostics. When the plant has gone (or on SIGINT/SIGTERM) it measures what
+is left and writes the report.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import JointState, TimeReference
 from std_msgs.msg import String
 
 from skyhook_analysis.live.analyzer import AnalysisSettings, DelayMeter, DwellResult, LiveAnalyzer
@@ -64,6 +66,7 @@ from skyhook_common.ros import (
     topic_wire,
 )
 from skyhook_common.sequence import OUT_OF_SEQUENCE, GridSequence
+from skyhook_common.stamps import NS_PER_S
 from skyhook_common.vehicle import QuarterCarParams
 
 WATCHED_STATUS = ('skyhook_plant: plant', 'skyhook_controller: controller', 'skyhook_plant: road')
@@ -110,6 +113,9 @@ class AnalysisNode(Node):
         self.node_status: dict[str, dict] = {}
         self._dwell_pub = self.create_publisher(JointState, topics.ANALYSIS_TRANSMISSIBILITY, rig_qos(1000))
         self._ride_pub = self.create_publisher(JointState, topics.ANALYSIS_RIDE, rig_qos(1000))
+        self._verdict_pub = self.create_publisher(TimeReference, topics.DWELL_VERDICT, rig_qos(1000))
+        self._verdict_sent = (None, None)     # (judged-to ns, measured-at ns) last published
+        self.measured_at_ns: list[int] = []    # each dwell's verdict, in order: the road's dwell ends
         self._diagnostics = DiagnosticsPublisher(self, 'skyhook_analysis: analysis')
         self._service_responder = ServiceResponder(self)
         self._reader = DirectReader(self, [self._state_sub, self._road_sub, self._signals_sub, self._command_sub,
@@ -369,6 +375,25 @@ class AnalysisNode(Node):
                 f'{values["harmonic_ratio"]:.5f}, averaging {values["averaging_ratio"]:.5f} '
                 f'({100 * values["harmonic_vs_averaging"]:+.2f} %), {"steady" if dwell.steady else "NOT steady"}')
 
+    def _publish_verdict(self) -> None:
+        """The verdict on the dwell in progress, whenever more of the run has been judged."""
+        verdict = self._analyzer.verdict()
+        if not math.isfinite(verdict.judged_to_s):
+            return
+        judged_ns, measured_ns = verdict.stamps_ns(self._config.period_s if self._config.known else 1e-3)
+        last_judged, _ = self._verdict_sent
+        if judged_ns < 0 or (last_judged is not None and judged_ns <= last_judged):
+            return
+        if measured_ns and (not self.measured_at_ns or self.measured_at_ns[-1] != measured_ns):
+            self.measured_at_ns.append(measured_ns)
+            self.get_logger().info(f'dwell at {self._analyzer.current_freq_hz:.4f} Hz measured ({verdict.reason}) '
+                                   f'at {measured_ns * 1e-9:.3f} s')
+        msg = TimeReference(source=verdict.reason)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(judged_ns, NS_PER_S)
+        msg.time_ref.sec, msg.time_ref.nanosec = divmod(measured_ns, NS_PER_S)
+        self._verdict_pub.publish(msg)
+        self._verdict_sent = (judged_ns, measured_ns)
+
     def _publish_ride(self, force: bool = False) -> None:
         if self._analyzer is None:
             return
@@ -428,6 +453,7 @@ class AnalysisNode(Node):
             self._resolve_configuration()
             if self._analyzer is not None:
                 self._solve(self._analyzer.poll())
+                self._publish_verdict()
                 self._publish_solved()
                 self._publish_ride()
             if self._diagnostics.due():
@@ -449,12 +475,14 @@ class AnalysisNode(Node):
         self._publish_solved(wait=True)
         self._publish_ride(force=True)
         self._publish_diagnostics()
-        flush_publishers([self._dwell_pub, self._ride_pub, self._config_pub], logger=self.get_logger())
+        flush_publishers([self._dwell_pub, self._ride_pub, self._config_pub, self._verdict_pub],
+                         logger=self.get_logger())
         self.get_logger().info(f'analysis done ({end_reason or "stopped by " + self._stop.signal_name}): '
                                f'{len(self._results)} dwells measured')
         if self._report_dir:
             self._await_precompile()
-            report = write_report(Path(self._report_dir), self._config, self._results,
+            config = dataclasses.replace(self._config, dwell_verdicts_ns=tuple(self.measured_at_ns))
+            report = write_report(Path(self._report_dir), config, self._results,
                                   self._analyzer.ride_summary(), self._delay, self.settings,
                                   offline_reference=self._offline_reference,
                                   control_rate_divisors=self._control_rate_divisors,
@@ -469,7 +497,8 @@ class AnalysisNode(Node):
         """The planned run against the states that came (a run cut short is reported as such)."""
         last_ns = self._sequences[topics.PLANT_STATE].last_ns
         reason = end_reason or f'stopped by {self._stop.signal_name}'
-        return run_extent(self._config.parameters, (last_ns or 0) * 1e-9, f'analysis: {reason}')
+        return run_extent(self._config.parameters, (last_ns or 0) * 1e-9, f'analysis: {reason}',
+                          tuple(self.measured_at_ns))
 
     def destroy_node(self):
         self._solver.shutdown(wait=False, cancel_futures=True)

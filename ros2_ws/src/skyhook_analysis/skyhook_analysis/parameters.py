@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from skyhook_common.parameters import Parameter, ParameterSpec, dataclass_parameters
-from skyhook_common.topics import ANALYSIS_RIDE, PLANT_STATE, RIG_CONFIGURATION
+from skyhook_common.topics import ANALYSIS_RIDE, DWELL_VERDICT, PLANT_STATE, RIG_CONFIGURATION
 
 from .live.analyzer import AnalysisSettings
 
@@ -23,6 +23,9 @@ SETTINGS = {
     'window_s': Parameter('', 0.0, 'measured window at the end of each dwell (whole cycles)', 's', **POSITIVE),
     'spectrum_window_s': Parameter('', 0.0, "window at the end of each dwell whose spectrum classifies the response "
                                    '(periodic, subharmonic, quasi-periodic, growing, settling)', 's', **POSITIVE),
+    'not_settling_after_s': Parameter('', 0.0, f'{DWELL_VERDICT}: a dwell still not steady this long after its start '
+                                      'counts as measured (not settling); a road with end_when_measured ends it '
+                                      'then', 's', **POSITIVE),
 }
 
 ANALYSIS = ParameterSpec('analysis', [

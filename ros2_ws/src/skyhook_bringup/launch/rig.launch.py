@@ -48,7 +48,8 @@ ARGUMENTS = [
     ('profile', '', 'road profile override: harmonic | stepped_sine | chirp | iso8608 | bump ("" = from config)'),
     ('freq_hz', '1.3', 'harmonic road frequency, Hz (with profile:=harmonic)'),
     ('freqs_hz', '', 'stepped-sine frequencies, Hz, e.g. "[1.0, 1.3, 5.0]" ("" = from config)'),
-    ('dwell_s', '0.0', 'stepped-sine dwell per frequency, s (0 = from config)'),
+    ('dwell_s', '0.0', 'stepped-sine dwell per frequency, s; the longest where dwells end when measured '
+                       '(0 = from config)'),
     ('duration_s', '0.0', 'plant: sim time to run, s (0 = until the road ends)'),
     ('record', 'false', 'record every rig topic with the recorder: true | false'),
     ('bag', 'skyhook_rig_bag', 'bag directory the recorder writes (must not exist)'),
@@ -130,6 +131,7 @@ def _nodes(context):
     merged = plan.write(merged_dir / 'params.yaml')
     # The nodes read the file at start-up; it goes with the launch.
     nodes = [RegisterEventHandler(OnShutdown(on_shutdown=lambda event, context: shutil.rmtree(merged_dir, True)))]
+    nodes += [LogInfo(msg=f'note: {note}') for note in plan.notes]
     if record:
         nodes.append(Node(package=RECORDER.package, executable=RECORDER.executable, name=RECORDER.name,
                           output='screen', parameters=[merged], additional_env=observer_env,

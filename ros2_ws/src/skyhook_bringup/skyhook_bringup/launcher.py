@@ -35,6 +35,7 @@ from skyhook_bringup.rig_plan import (
     LaunchError,
     default_config_path,
     delay_model_overrides,
+    ends_when_measured,
     load_parameters,
     plan_rig,
     realtime_overrides,
@@ -90,8 +91,9 @@ class NodeRefused(LaunchError):
 class Progress:
     """A one-line progress bar on stderr, fed with sim time."""
 
-    def __init__(self, total_s: float, stream=sys.stderr):
+    def __init__(self, total_s: float, stream=sys.stderr, at_most: bool = False):
         self.total_s = total_s
+        self._of = 'at most ' if at_most else ''     # dwells that end when measured: the total is a bound
         self._stream = stream
         self._started = time.monotonic()
         self._last_draw = 0.0
@@ -106,8 +108,9 @@ class Progress:
         elapsed = now - self._started
         eta = elapsed * (1 - fraction) / fraction if fraction > 0 else float('nan')
         bar = '#' * int(30 * fraction) + '-' * (30 - int(30 * fraction))
-        line = (f'[{bar}] {100 * fraction:5.1f}%  sim {sim_s:7.1f}/{self.total_s:.1f} s  '
-                f'wall {elapsed:6.1f} s  eta {eta:6.1f} s  ({sim_s / elapsed if elapsed else 0:.2f}x real time)')
+        line = (f'[{bar}] {100 * fraction:5.1f}%  sim {sim_s:7.1f} of {self._of}{self.total_s:.1f} s  '
+                f'wall {elapsed:6.1f} s  eta {self._of}{eta:6.1f} s  '
+                f'({sim_s / elapsed if elapsed else 0:.2f}x real time)')
         self._stream.write(('\r' if self._interactive else '') + line + ('' if self._interactive else '\n'))
         self._stream.flush()
 
@@ -163,7 +166,9 @@ def parse_args(argv):
                         help='the controller\'s delay compensation (predictor: with the force or coefficient delay '
                              'model; its plant model set from the plant\'s damper_mode and substeps)')
     parser.add_argument('--freqs-hz', type=float, nargs='+', default=None, help='stepped-sine frequencies, Hz')
-    parser.add_argument('--dwell-s', type=float, default=None, help='dwell per frequency, s')
+    parser.add_argument('--dwell-s', type=float, default=None,
+                        help='dwell per frequency, s; the longest where each dwell ends once the analysis has '
+                             'measured it (stepped_sine.end_when_measured, on in the main job)')
     parser.add_argument('--timeout-s', type=float, default=3600.0, help='stop the rig after this wall time, s')
     parser.add_argument('--bag', type=Path, default=None,
                         help='record every rig topic into this rosbag2 bag (default: OUT/bag, replaced each run)')
@@ -312,8 +317,11 @@ def run(args, stops: StopRequests) -> int:
         params['analysis']['link'] = json.dumps(link_options.describe(), sort_keys=True)
     run_params = plan.write(out / 'params.yaml')
     link = _open_link(link_options, out) if link_options is not None else None
+    for note in plan.notes:
+        print(f'note: {note}', file=sys.stderr)
+    measured = ' at most, its dwells ending when measured' if ends_when_measured(params[ROAD.name]) else ''
     print(f'skyhook rig: {config} -> {out}  (ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]}, '
-          f'{duration_s:.1f} s of road)', file=sys.stderr)
+          f'{duration_s:.1f} s of road{measured})', file=sys.stderr)
     launched_at = time.time()
     try:
         clock = ClockWatch()
@@ -340,7 +348,7 @@ def run(args, stops: StopRequests) -> int:
             processes.append(NodeProcess(spec.package, spec.executable, out / 'logs' / f'{spec.name}.log',
                                          params_files=[run_params], node_name=spec.name,
                                          env={**os.environ, **env} if env else None, prefix=prefix))
-        progress = Progress(duration_s)
+        progress = Progress(duration_s, at_most=ends_when_measured(params[ROAD.name]))
         deadline = time.monotonic() + args.timeout_s
         plant = processes[specs.index(PLANT)] if not stops else None
         analysis = processes[specs.index(ANALYSIS)] if not stops else None

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
@@ -187,6 +187,11 @@ def write_parameters(path: Path, params: dict) -> Path:
     return path
 
 
+def ends_when_measured(road_params: dict) -> bool:
+    """Whether the road is a stepped sine whose dwells end once the analysis has measured them."""
+    return road_params.get('profile') == 'stepped_sine' and road_params.get('stepped_sine.end_when_measured') is True
+
+
 def road_duration_s(road_params: dict) -> float:
     """Length of the configured road, s (from the same profile classes the road node uses)."""
     from skyhook_plant.road import profile_from_parameters
@@ -217,6 +222,7 @@ class RigPlan:
     duration_s: float
     record: bool
     with_controller: bool
+    notes: list[str] = field(default_factory=list)   # what the plan changed in the configuration, and why
 
     def write(self, path: Path) -> Path:
         """The plan's parameter file: one section per node of the plan, the names it declares.
@@ -291,6 +297,16 @@ def plan_rig(params: dict, overrides: Mapping[str, Mapping] = (), record: bool =
         duration_s = road_duration_s(params[ROAD.name])
     except ParameterError as err:
         raise LaunchError(f'road: {err}') from None
+    notes = []
+    if ends_when_measured(params[ROAD.name]):
+        if not with_analysis:
+            raise LaunchError('road: stepped_sine.end_when_measured needs the live analysis, which this rig does '
+                              'not run (set it to false)')
+        if params[PLANT.name].get('mode') == 'realtime':
+            # A realtime plant cannot wait for a road held back by the verdicts.
+            params[ROAD.name]['stepped_sine.end_when_measured'] = False
+            notes.append('the realtime plant runs every dwell to its stepped_sine.dwell_s (ending dwells when '
+                         'measured needs the lockstep plant)')
     if math.isfinite(duration_s):
         params[PLANT.name]['duration_s'] = duration_s
     elif bounded:
@@ -300,7 +316,7 @@ def plan_rig(params: dict, overrides: Mapping[str, Mapping] = (), record: bool =
             params[node].setdefault(name, count)
     if with_controller:
         _match_predictor_to_plant(params[CONTROLLER.name], params[PLANT.name])
-    return RigPlan(nodes, params, duration_s, record, with_controller)
+    return RigPlan(nodes, params, duration_s, record, with_controller, notes)
 
 
 #: the controller's predictor parameter -> the plant parameter it must equal

@@ -18,6 +18,11 @@ RIG_CONFIGURATION = '/analysis/rig_configuration'  # std_msgs/String: JSON of th
 # sensor_msgs/TimeReference from each observer: header.stamp = the newest /plant/state it has handled, source = its
 # node name; the lockstep plant's back-pressure (observer_progress.py)
 OBSERVER_PROGRESS = '/rig/observer_progress'
+# sensor_msgs/TimeReference from the analysis: its verdict on the dwell in progress. header.stamp = the sim time up to
+# which every road cycle has been judged; time_ref = the end of the road cycle at which the dwell counted as measured
+# (0 while it is not); source = why ('measuring', 'steady', 'not settling'). A stepped sine with end_when_measured
+# ends its dwells by it (road.SteppedSineRoad.end_dwell).
+DWELL_VERDICT = '/analysis/dwell_verdict'
 
 ROAD_JOINTS = ('road',)
 STATE_JOINTS = ('wheel', 'body')

@@ -4,7 +4,15 @@ from __future__ import annotations
 
 from skyhook_common.parameters import Parameter, ParameterSpec, dataclass_parameters
 from skyhook_common.realtime import RT_PARAMETERS
-from skyhook_common.topics import CLOCK, OBSERVER_PROGRESS, PLANT_SIGNALS, PLANT_STATE, RIG_QOS_DEPTH, ROAD_PROFILE
+from skyhook_common.topics import (
+    CLOCK,
+    DWELL_VERDICT,
+    OBSERVER_PROGRESS,
+    PLANT_SIGNALS,
+    PLANT_STATE,
+    RIG_QOS_DEPTH,
+    ROAD_PROFILE,
+)
 from skyhook_common.vehicle import VEHICLE_PARAMETERS
 
 from .plant_core import DAMPER_MODES
@@ -70,6 +78,11 @@ PROFILE_DESCRIPTIONS = {
     'freqs_hz': Parameter('', 0.0, 'stepped sine: the frequencies', 'Hz', **POSITIVE),
     'dwell_s': Parameter('', 0.0, 'stepped sine: dwell per frequency (one value or one per frequency)', 's',
                          **POSITIVE),
+    'end_when_measured': Parameter('', False, 'stepped sine: end each dwell once the live analysis has measured it '
+                                   f'({DWELL_VERDICT}); dwell_s are then the longest dwells'),
+    'measured_lead_s': Parameter('', 0.0, 'stepped sine, end_when_measured: a dwell ends this long after the road '
+                                 'cycle at which it was measured, and the road runs at most this far ahead of the '
+                                 'verdicts', 's', **POSITIVE),
     'f0_hz': Parameter('', 0.0, 'chirp: start frequency', 'Hz', **POSITIVE),
     'f1_hz': Parameter('', 0.0, 'chirp: end frequency', 'Hz', **POSITIVE),
     'sweep_s': Parameter('', 0.0, 'chirp: sweep time', 's', **POSITIVE),

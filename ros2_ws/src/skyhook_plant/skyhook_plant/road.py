@@ -8,7 +8,7 @@ for a float or an array of times, and `duration_s` (math.inf when it never ends)
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -61,15 +61,27 @@ class SteppedSineRoad:
     segments so the displacement has no jump. After the last segment the road stops
     (duration_s is the sum of the dwells).
 
+    With end_when_measured, dwell_s are the longest dwells: the live analysis says when
+    the dwell in progress is measured (its verdict, /analysis/dwell_verdict) and
+    `end_dwell` gives the road on which that dwell ends measured_lead_s later. The road
+    node and the offline references apply the same verdicts with it, so they sample the
+    same road.
+
     Attributes:
         freqs_hz: excitation frequencies, Hz (each > 0, at least one).
         dwell_s: dwell per frequency, s (one value for all, or one per frequency).
         amplitude_m: road amplitude b, m.
+        end_when_measured: end each dwell once the analysis has measured it.
+        measured_lead_s: how long a dwell goes on after the road cycle at which it was
+            measured, s (> 0); the road node publishes at most this far beyond the
+            analysis' verdicts, so a verdict never comes too late to act.
     """
 
     freqs_hz: tuple = (1.0,)
     dwell_s: tuple = (10.0,)
     amplitude_m: float = 0.01
+    end_when_measured: bool = False
+    measured_lead_s: float = 1.0
     starts_s: np.ndarray = field(init=False, repr=False, compare=False)
     phases_rad: np.ndarray = field(init=False, repr=False, compare=False)
 
@@ -88,6 +100,9 @@ class SteppedSineRoad:
         for d in dwell:
             require_positive('dwell_s', d)
         require_positive('amplitude_m', self.amplitude_m)
+        if not isinstance(self.end_when_measured, bool):
+            raise ParameterError('end_when_measured', self.end_when_measured, 'must be true or false')
+        require_positive('measured_lead_s', self.measured_lead_s)
         object.__setattr__(self, 'freqs_hz', freqs)
         object.__setattr__(self, 'dwell_s', dwell)
         starts = np.concatenate(([0.0], np.cumsum(dwell)))
@@ -106,6 +121,23 @@ class SteppedSineRoad:
 
     def frequency_hz(self, t_s):
         return np.asarray(self.freqs_hz)[self.segment_index(t_s)]
+
+    def end_dwell(self, measured_at_ns: int) -> SteppedSineRoad:
+        """The road on which the dwell measured at measured_at_ns ends measured_lead_s later.
+
+        The dwell is the one containing measured_at_ns (a road cycle's end, after the
+        dwell's start). It ends at measured_at_ns + measured_lead_s if that is before its
+        planned end; otherwise, or if it already ends there, the road is unchanged.
+        Applying the same verdicts in the same order gives the same road to the last bit.
+        """
+        measured_at_s = measured_at_ns * 1e-9
+        end_s = (measured_at_ns + round(self.measured_lead_s * 1e9)) * 1e-9
+        i = int(self.segment_index(measured_at_s))
+        if not self.starts_s[i] < measured_at_s or not end_s < self.starts_s[i + 1]:
+            return self
+        dwell = list(self.dwell_s)
+        dwell[i] = end_s - float(self.starts_s[i])
+        return replace(self, dwell_s=tuple(dwell))
 
     def sample(self, t_s):
         t = np.asarray(t_s, dtype=float)
@@ -304,10 +336,12 @@ def make_profile(kind: str, **kwargs):
     return cls(**kwargs)
 
 
-def profile_from_parameters(road_params: dict):
+def profile_from_parameters(road_params: dict, dwell_verdicts_ns=()):
     """The road node's profile from its ROS parameter names ('profile', '<kind>.<name>').
 
     A `duration_s` of 0 means no end (as the road node declares it). Other names are ignored.
+    dwell_verdicts_ns: the analysis' measured-at stamps, in order, applied as the road
+    node applied them (a stepped sine with end_when_measured; ignored otherwise).
     """
     kind = road_params.get('profile', 'harmonic')
     prefix = f'{kind}.'
@@ -315,7 +349,11 @@ def profile_from_parameters(road_params: dict):
               for k, v in road_params.items() if k.startswith(prefix)}
     if kwargs.get('duration_s') == 0.0:
         kwargs['duration_s'] = math.inf
-    return make_profile(kind, **kwargs)
+    profile = make_profile(kind, **kwargs)
+    if isinstance(profile, SteppedSineRoad) and profile.end_when_measured:
+        for measured_at_ns in dwell_verdicts_ns:
+            profile = profile.end_dwell(measured_at_ns)
+    return profile
 
 
 def _require_duration(value: float) -> None:

@@ -29,6 +29,7 @@ RIG_TOPIC_TYPES = {
     rig.ANALYSIS_TRANSMISSIBILITY: 'sensor_msgs/msg/JointState',
     rig.ANALYSIS_RIDE: 'sensor_msgs/msg/JointState',
     rig.RIG_CONFIGURATION: 'std_msgs/msg/String',
+    rig.DWELL_VERDICT: 'sensor_msgs/msg/TimeReference',
 }
 # Rig topics published latched (transient local): recorded with a transient-local
 # subscription, so the message is in the bag even if it was sent before the match.
@@ -36,7 +37,7 @@ LATCHED_TOPICS = (rig.RIG_CONFIGURATION,)
 # Rig topics every message of which carries its sim time in header.stamp (design.md's
 # stamp table): a stamp of 0 there is t = 0, not an unset stamp.
 TIMED_TOPICS = (rig.ROAD_PROFILE, rig.PLANT_STATE, rig.PLANT_SIGNALS, rig.DAMPER_COMMAND,
-                rig.ANALYSIS_TRANSMISSIBILITY, rig.ANALYSIS_RIDE)
+                rig.ANALYSIS_TRANSMISSIBILITY, rig.ANALYSIS_RIDE, rig.DWELL_VERDICT)
 # Graph topics never recorded by discovery (ROS infrastructure).
 IGNORED_TOPICS = ('/rosout', '/parameter_events', rig.OBSERVER_PROGRESS)
 # Follow mode: the followed /clock has gone once it has had no publisher for this long.

@@ -13,7 +13,12 @@ sizes, `LiveAnalyzer`:
 3. tracks the body's first-harmonic amplitude cycle by cycle and calls the response
    steady once it changed by less than `settle_tolerance` (relative) from one cycle to
    the next, `settle_cycles` times in a row;
-4. when a dwell ends (the road changed, or the data ended), measures it over its last
+4. judges, road cycle by road cycle, whether the dwell in progress is measured: steady,
+   with the mean body amplitude over the last `window_s` of whole cycles within
+   `settle_tolerance` of that over the window before, or still not steady
+   `not_settling_after_s` after its start (`verdict()`; a road with end_when_measured
+   ends the dwell by it);
+5. when a dwell ends (the road changed, or the data ended), measures it over its last
    `window_s` of whole cycles within the steady part (transmissibility.measure_dwell: the
    paper's peak measure and the first harmonic), plus the ride metrics over the same window.
 
@@ -52,6 +57,8 @@ class AnalysisSettings:
         spectrum_window_s: window at the end of a dwell whose spectrum classifies the
             response (spectrum.classify_response), s (> 0; whole cycles, at most the
             dwell's second half, which keeps the change of frequency out).
+        not_settling_after_s: a dwell still not steady this long after its first road
+            maximum is judged measured as not settling, s (> 0; the verdict only).
     """
 
     freq_tolerance: float = 1e-3
@@ -62,10 +69,11 @@ class AnalysisSettings:
     settle_cycles: int = 3
     window_s: float = 3.0
     spectrum_window_s: float = 10.0
+    not_settling_after_s: float = 15.0
 
     def __post_init__(self):
         for name in ('freq_tolerance', 'amplitude_tolerance', 'harmonic_tolerance', 'settle_tolerance', 'window_s',
-                     'spectrum_window_s'):
+                     'spectrum_window_s', 'not_settling_after_s'):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or isinstance(value, bool):
                 raise ParameterError(name, value, 'must be a number > 0')
@@ -249,12 +257,42 @@ class _Cycle:
     body_amplitude_m: float = math.nan
 
 
+@dataclass(frozen=True)
+class DwellVerdict:
+    """The analysis' judgement of the dwell in progress (design.md, /analysis/dwell_verdict).
+
+    Attributes:
+        judged_to_s: every road cycle ending at or before this sim time has been judged, s.
+        measured_at_s: end of the road cycle at which the dwell counted as measured, s
+            (NaN while it does not).
+        reason: 'measuring', 'steady' or 'not settling'.
+    """
+
+    judged_to_s: float
+    measured_at_s: float
+    reason: str
+
+    def stamps_ns(self, period_s: float) -> tuple[int, int]:
+        """(judged-to stamp, measured-at stamp or 0) in ns, as /analysis/dwell_verdict carries them.
+
+        The judged-to stamp is one state period short of judged_to_s and the measured-at
+        stamp rounds up: a cycle judged after one verdict then always ends after that
+        verdict's stamp, whatever the rounding to ns.
+        """
+        judged_ns = round(self.judged_to_s * 1e9) - round(period_s * 1e9)
+        measured_ns = 0 if math.isnan(self.measured_at_s) else math.ceil(self.measured_at_s * 1e9)
+        return judged_ns, measured_ns
+
+
 @dataclass
 class _Segment:
     cycles: list = field(default_factory=list)
     body_done: int = 0              # cycles whose body amplitude is known
     quiet_run: int = 0              # consecutive cycles below settle_tolerance
     steady_from_s: float = math.nan
+    steady_index: int = -1          # the cycle steady_from_s is the start of
+    measured_at_s: float = math.nan  # the verdict: first cycle end at which the dwell was measured
+    verdict: str = 'measuring'
     amplitude_sum_m: float = 0.0    # of the cycles' road amplitudes (their mean, per cycle, in O(1))
 
     def add(self, cycle: _Cycle) -> None:
@@ -349,6 +387,17 @@ class LiveAnalyzer:
     def current_steady(self) -> bool:
         return not math.isnan(self._segment.steady_from_s)
 
+    def verdict(self) -> DwellVerdict:
+        """The verdict on the dwell in progress, as of the data polled so far.
+
+        Every road maximum up to the newest road sample has been found, and `poll` has
+        tracked every cycle the states cover: so every cycle ending by the older of the
+        two streams' newest samples has been judged. The verdict depends on the samples
+        alone, never on how they were batched.
+        """
+        seg = self._segment
+        return DwellVerdict(min(self._road.last_time_s, self._state.last_time_s), seg.measured_at_s, seg.verdict)
+
     def ride_summary(self) -> RideSummary:
         """Ride metrics over everything received so far."""
         return self._ride.summary(self._signal_period_s)
@@ -419,8 +468,26 @@ class LiveAnalyzer:
                 change = abs(cycle.body_amplitude_m - before) / max(cycle.body_amplitude_m, 1e-300)
                 seg.quiet_run = seg.quiet_run + 1 if change < s.settle_tolerance else 0
                 if seg.quiet_run >= s.settle_cycles and math.isnan(seg.steady_from_s):
-                    seg.steady_from_s = seg.cycles[seg.body_done - s.settle_cycles].start_s
+                    seg.steady_index = seg.body_done - s.settle_cycles
+                    seg.steady_from_s = seg.cycles[seg.steady_index].start_s
+            if math.isnan(seg.measured_at_s):
+                self._judge(seg, cycle)
             seg.body_done += 1
+
+    def _judge(self, seg: _Segment, cycle: _Cycle) -> None:
+        """The verdict at the end of the cycle just tracked (the first that counts stands)."""
+        s = self.settings
+        if not math.isnan(seg.steady_from_s):
+            # Steady, and the window's mean body amplitude within settle_tolerance of the
+            # window's before: a dwell going on would not change what is measured.
+            n = max(1, math.floor(s.window_s / (cycle.end_s - cycle.start_s) + 1e-6))
+            if seg.body_done - seg.steady_index + 1 >= 2 * n:
+                amplitudes = [c.body_amplitude_m for c in seg.cycles[seg.body_done + 1 - 2 * n:seg.body_done + 1]]
+                before, last = sum(amplitudes[:n]) / n, sum(amplitudes[n:]) / n
+                if abs(last - before) < s.settle_tolerance * last:
+                    seg.measured_at_s, seg.verdict = cycle.end_s, 'steady'
+        elif cycle.end_s - seg.start_s >= s.not_settling_after_s:
+            seg.measured_at_s, seg.verdict = cycle.end_s, 'not settling'
 
     def _measure(self, seg: _Segment) -> DwellResult | None:
         s = self.settings

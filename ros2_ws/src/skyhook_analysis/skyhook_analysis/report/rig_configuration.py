@@ -32,10 +32,21 @@ class RigConfiguration:
         parameters: {'plant': {...}, 'controller': {...} or absent, 'road': {...} or absent},
             parameter name -> value as the nodes report them.
         source: where they came from ('nodes', 'topic', 'none').
+        dwell_verdicts_ns: the analysis' verdicts of the run, in order (measured-at
+            stamps, ns): a road with end_when_measured ended its dwells by them.
     """
 
     parameters: dict
     source: str = 'nodes'
+    dwell_verdicts_ns: tuple = ()
+
+    def road_profile(self):
+        """The road that ran (its dwells ended by the verdicts), None without the road's parameters."""
+        road = self.parameters.get('road')
+        if not road:
+            return None
+        from skyhook_plant.road import profile_from_parameters
+        return profile_from_parameters(road, self.dwell_verdicts_ns)
 
     @property
     def plant(self) -> dict:

@@ -56,9 +56,8 @@ def _replica_inputs(config: RigConfiguration):
     if not road or configuration_problem(config):
         return None
     from skyhook_analysis.numerics.replica import setup_from_parameters
-    from skyhook_plant.road import profile_from_parameters
     setup = setup_from_parameters({**config.plant, **(config.controller or {})})
-    return (setup, profile_from_parameters(road), tuple(config.plant.get('initial_state', (0.0,) * 4)),
+    return (setup, config.road_profile(), tuple(config.plant.get('initial_state', (0.0,) * 4)),
             float(road.get('sample_period_s', setup.plant.period_s)))
 
 
@@ -240,6 +239,7 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
         'received': received or {}, 'repeated': repeated or {}, 'rejected': rejected, 'node_status': node_status or {},
         'run': ({'planned_s': extent.planned_s, 'ended_s': extent.ended_s, 'ended_early': extent.ended_early,
                  'end_reason': extent.end_reason, 'not_run_hz': extent.not_run_hz} if extent else None),
+        'dwell_verdicts_ns': list(config.dwell_verdicts_ns),
         'warnings': warnings}, indent=1, default=_json_value), encoding='utf-8')
 
     lines = ['# skyhook rig: live analysis', '', f'**{label}**', '']
@@ -391,7 +391,22 @@ def _configuration_lines(config: RigConfiguration, delay) -> list[str]:
     if road:
         shown = {k: road[k] for k in sorted(road) if k.startswith(('profile', 'stepped_sine', 'harmonic', 'sample'))}
         lines += ['', 'Road: ' + ', '.join(f'{k} = {shown[k]}' for k in shown) + '.']
+        lines += _dwells_ran(config)
     return lines
+
+
+def _dwells_ran(config: RigConfiguration) -> list[str]:
+    """For a stepped sine whose dwells end when measured: how long each one ran."""
+    from skyhook_plant.road import SteppedSineRoad
+    try:
+        profile = config.road_profile()
+    except ParameterError:
+        return []
+    if not isinstance(profile, SteppedSineRoad) or not profile.end_when_measured:
+        return []
+    ran = ', '.join(f'{f:g} Hz {d:.3f} s' for f, d in zip(profile.freqs_hz, profile.dwell_s))
+    return ['', f'Dwells ended when measured (the analysis\' verdicts, then {profile.measured_lead_s:g} s more; '
+                f'at most the dwell_s above): {ran}; {profile.duration_s:.3f} s in all.']
 
 
 def _figure():

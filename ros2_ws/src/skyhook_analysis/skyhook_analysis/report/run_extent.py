@@ -64,11 +64,12 @@ class RunExtent:
         return lines
 
 
-def run_extent(parameters: dict, ended_s: float, end_reason: str = '') -> RunExtent:
+def run_extent(parameters: dict, ended_s: float, end_reason: str = '', dwell_verdicts_ns=()) -> RunExtent:
     """The RunExtent of a run from its nodes' parameters ({'plant': ..., 'road': ...}).
 
     Without the road's parameters (no road node, a replayed road) the plan is the
-    plant's duration_s alone, or unknown.
+    plant's duration_s alone, or unknown. A road whose dwells end when measured plans
+    the dwells the verdicts (dwell_verdicts_ns) gave it, and its end.
     """
     plant = parameters.get('plant') or {}
     road = parameters.get('road')
@@ -78,12 +79,13 @@ def run_extent(parameters: dict, ended_s: float, end_reason: str = '') -> RunExt
     if road:
         from skyhook_plant.road import SteppedSineRoad, profile_from_parameters
         try:
-            profile = profile_from_parameters(road)
+            profile = profile_from_parameters(road, dwell_verdicts_ns)
         except ParameterError:
             profile = None
         if profile is not None:
-            if math.isnan(planned_s):
-                planned_s = profile.duration_s
+            measured = isinstance(profile, SteppedSineRoad) and profile.end_when_measured
+            if math.isnan(planned_s) or measured:
+                planned_s = min(planned_s, profile.duration_s) if math.isfinite(planned_s) else profile.duration_s
             if isinstance(profile, SteppedSineRoad):
                 dwells = tuple((float(f), float(profile.starts_s[i]), float(profile.starts_s[i + 1]))
                                for i, f in enumerate(profile.freqs_hz))
