@@ -20,7 +20,9 @@ road:
       # 0.5-20 Hz, dense around the body (1.24 Hz) and wheel-hop (11.1 Hz) modes
       freqs_hz: [0.5, 0.75, 1.0, 1.1, 1.2, 1.25, 1.3, 1.4, 1.5, 1.75, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0,
                  9.0, 10.0, 10.5, 11.0, 11.5, 12.0, 13.0, 14.0, 16.0, 18.0, 20.0]
-      dwell_s: [20.0]
+      dwell_s: [20.0]             # the longest dwell: each ends once the analysis has measured it
+      end_when_measured: true
+      measured_lead_s: 1.0
       amplitude_m: 0.01
 plant:
   ros__parameters:
@@ -44,4 +46,5 @@ analysis:
     settle_tolerance: 0.001       # cycle-to-cycle body amplitude change that counts as steady
     settle_cycles: 3
     spectrum_window_s: 10.0       # window at the end of each dwell whose spectrum classifies the response
+    not_settling_after_s: 15.0    # a dwell still not steady this long after its start is measured as not settling
     control_rate_divisors: [2, 4, 10]   # the report re-runs the loop offline at h/2, h/4, h/10
