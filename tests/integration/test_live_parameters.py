@@ -4,6 +4,8 @@ applied for a live one: the controller's commands after a tau change, step by st
 
 from __future__ import annotations
 
+import json
+
 import pytest
 import rclpy
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
@@ -80,4 +82,5 @@ def test_read_only_and_invalid_values_are_refused_and_a_live_tau_acts_on_the_nex
     assert all(answered[k] == k - 20 for k in range(80, 120)), answered    # tau 20 ms from state 60 on
     assert diag['tau_effective_s'] == '0.02'
     assert diag['live_changes'] == 'tau_s = 0.02 from the state after t = 0.059000 s'
+    assert json.loads(diag['live_changes_json']) == [{'from_ns': 60 * H, 'values': {'tau_s': 0.02}}]
     assert 'live change: tau_s = 0.02' in proc.log_text()

@@ -90,3 +90,30 @@ def test_the_stamps_put_the_measured_cycle_after_any_earlier_verdict():
     judged_ns, measured_ns = earlier.stamps_ns(1e-3)
     assert (judged_ns, measured_ns) == (4_999_000_000, 0)
     assert later.stamps_ns(1e-3)[1] > judged_ns
+
+
+def dwells_with_a_split(t, x, v, states, split_s, learned_at_s):
+    """The dwells when the analysis learns of a change at split_s once the data reach learned_at_s."""
+    analyzer = LiveAnalyzer(AnalysisSettings(), STATIC_LOAD_N)
+    found, told = [], False
+    for i in range(0, len(t), 337):
+        if not told and t[min(i, len(t) - 1)] >= learned_at_s:
+            analyzer.split_at(split_s)
+            told = True
+        r = slice(i, i + 337)
+        analyzer.add_road(np.column_stack([t[r], x[r], v[r]]))
+        analyzer.add_state(np.column_stack([t[r], states[r, 0], states[r, 2], states[r, 1], states[r, 3]]))
+        found += analyzer.poll()
+    return found + analyzer.finish()
+
+
+def test_a_live_change_splits_the_dwell_whenever_the_analysis_learns_of_it(passive_4hz):
+    t, x, v, states = passive_4hz
+    split_s = 9.1
+    early = dwells_with_a_split(t, x, v, states, split_s, learned_at_s=0.0)
+    late = dwells_with_a_split(t, x, v, states, split_s, learned_at_s=12.0)
+    assert len(early) == 2
+    before, after = early
+    assert before.end_s <= split_s <= after.start_s and after.start_s - before.end_s < 0.26   # one cycle lost
+    assert [(d.start_s, d.end_s, d.measurement.harmonic_ratio, d.steady) for d in late] == \
+        [(d.start_s, d.end_s, d.measurement.harmonic_ratio, d.steady) for d in early]

@@ -84,8 +84,13 @@ def test_warnings_name_what_made_the_run_differ_from_the_configured_loop(measure
     assert run_warnings({'skyhook_plant: plant': {'fallback_steps': '0', 'late_commands': '0'}}) == []
     live = {'skyhook_controller: controller': {'live_changes': 'tau_s = 0.02 from the state after t = 3.0 s'}}
     assert run_warnings(live) == ["the controller's parameters were changed during the run (tau_s = 0.02 from the "
-                                  'state after t = 3.0 s): the offline references (replica, DDE, averaging) use the '
-                                  'start-up values']
+                                  "state after t = 3.0 s): no dwell spans a change, each dwell's averaging is that "
+                                  'of the values it ran with, and the replica, DDE and control-rate study cover the '
+                                  'dwells before the first change']
+    plant = {'skyhook_plant: plant': {'live_changes': 'fallback_zeta = 0.3 at t = 2.000000 s'}}
+    assert run_warnings(plant) == ["the plant's parameters were changed during the run (fallback_zeta = 0.3 at "
+                                   't = 2.000000 s): the offline references (replica, DDE, averaging) use the '
+                                   'start-up values']
 
 
 def test_the_report_says_how_the_loop_was_scheduled_and_warns_once_of_a_refused_priority(measured, tmp_path):

@@ -145,6 +145,8 @@ class AnalysisNode(Node):
         self._road_wait_until = None
         self._next_ride_s = self._ride_period_s
         self._results: list[tuple[DwellResult, object]] = []
+        self._live_changes_seen: list[tuple[int, dict]] = []   # the controller's, as its diagnostics listed them
+        self._changed_predictions: dict = {}    # live changes applied -> Predictions of that rig
         # Averaging solves take up to a second or two: a worker thread does them, in order,
         # so the loop keeps draining (a reader that stops acknowledging would make the
         # road's and the plant's exit flush give up, and lose what it had not taken).
@@ -231,12 +233,17 @@ class AnalysisNode(Node):
 
     def _take_configuration_topic(self) -> None:
         while (msg := self._reader.take(self._config_sub)) is not None:
-            if self._config is not None or self._source == 'nodes':
+            if self._source == 'nodes' or (self._config is not None and self._config.source != 'topic'):
                 continue
             try:
-                self._use_configuration(RigConfiguration.from_json(msg.data, 'topic'))
+                config = RigConfiguration.from_json(msg.data, 'topic')
             except ValueError as err:
                 self._reject(topics.RIG_CONFIGURATION, 'not_a_configuration', -1, str(err))
+                continue
+            if self._config is None:
+                self._use_configuration(dataclasses.replace(config, live_changes=()))
+            for change in config.live_changes[len(self._config.live_changes):]:   # a replayed run's live changes
+                self._apply_live_change(change['node'], change['from_ns'], change['values'])
 
     def _use_configuration(self, config: RigConfiguration) -> None:
         problem = theory_problem(config)
@@ -254,9 +261,12 @@ class AnalysisNode(Node):
         if self._fetcher is not None:
             self._fetcher.close()
             self._fetcher = None
+        self._changed_predictions = {0: self._predictions} if self._predictions is not None else {}
         vehicle = config.vehicle if not problem else QuarterCarParams()   # the paper's car when unknown
         self._analyzer = LiveAnalyzer(self.settings, vehicle.static_tyre_load_n,
                                       config.period_s if config.known else 1e-3)
+        for from_ns, values in self._live_changes_seen:    # made before the parameters were known
+            self._apply_live_change('controller', from_ns, values)
         for topic, rows in self._pending.items():
             self._feed(topic, rows)
         self._pending = {name: [] for name in self._wires}
@@ -323,7 +333,43 @@ class AnalysisNode(Node):
                     self.node_status[status.name] = {kv.key: kv.value for kv in status.values}
                     if status.name == WATCHED_STATUS[0]:
                         self._note_failsafe(array.header.stamp, self.node_status[status.name])
+                    if status.name == WATCHED_STATUS[1]:
+                        self._take_live_changes(self.node_status[status.name].get('live_changes_json', '[]'))
         return got
+
+    def _take_live_changes(self, text: str) -> None:
+        """The controller's live parameter changes its diagnostics list, the new ones applied."""
+        try:
+            changes = json.loads(text)
+            entries = [(int(c['from_ns']), dict(c['values'])) for c in changes]
+        except (ValueError, TypeError, KeyError) as err:
+            self._reject(topics.DIAGNOSTICS, 'bad_live_changes', -1, str(err))
+            return
+        for from_ns, values in entries[len(self._live_changes_seen):]:
+            self._live_changes_seen.append((from_ns, values))
+            if self._config is not None:
+                self._apply_live_change('controller', from_ns, values)
+
+    def _apply_live_change(self, node: str, from_ns: int, values: dict) -> None:
+        """A live change of the loop: the dwell in progress ends there; what follows is the new rig."""
+        if any(c['node'] == node and c['from_ns'] == from_ns for c in self._config.live_changes):
+            return       # known already (a replay brings it on /diagnostics and in the configuration)
+        self._config = self._config.with_live_change(node, from_ns, values)
+        if self._analyzer is not None:
+            self._analyzer.split_at(from_ns * 1e-9)
+        self.get_logger().info(f'live change of the {node} from {from_ns * 1e-9:.6f} s ({values}): the dwell in '
+                               'progress ends there')
+        if self._config.source == 'nodes':
+            self._config_pub.publish(String(data=self._config.to_json()))
+
+    def _predictions_at(self, t_ns: float):
+        """The averaging references of the rig as it ran at t_ns (after the live changes before it)."""
+        if self._predictions is None:
+            return None
+        count = self._config.changes_before(t_ns)
+        if count not in self._changed_predictions:
+            self._changed_predictions[count] = Predictions(self._config.after_changes(count))
+        return self._changed_predictions[count]
 
     def _note_failsafe(self, stamp, values: dict) -> None:
         """Record when the plant's fail-safe engaged and released (its diagnostics' stamp, sim s)."""
@@ -354,8 +400,9 @@ class AnalysisNode(Node):
     def _solve(self, dwells) -> None:
         """Queue the averaging prediction of each new dwell on the worker thread."""
         for dwell in dwells:
-            self._solving.append((dwell, self._solver.submit(self._predictions.at, dwell.freq_hz)
-                                  if self._predictions is not None else None))
+            predictions = self._predictions_at(dwell.start_s * 1e9)
+            self._solving.append((dwell, self._solver.submit(predictions.at, dwell.freq_hz)
+                                  if predictions is not None else None))
 
     def _publish_solved(self, wait: bool = False) -> None:
         """Publish the dwells whose prediction is ready (all of them with wait), in order."""

@@ -15,6 +15,7 @@ first state when no answer came) gets the same answer again, without a second st
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import time
 
@@ -107,6 +108,7 @@ class ControllerNode(Node):
         self.service_responder = ServiceResponder(self)
         self.parameter_announcer = ParameterAnnouncer(self)
         self.live_changes: list[str] = []
+        self.live_change_log: list[dict] = []     # {'from_ns': first state it acts on, 'values': {...}}
         self.live_parameters = LiveParameters(self, (PARAMETERS, law_spec), self.apply_live)
         measure_age = p['measure_state_age']
         self.clock_sub = (self.create_subscription(Clock, topics.CLOCK, ignore,
@@ -262,7 +264,10 @@ class ControllerNode(Node):
         last = self.core.last_stamp_ns
         when = f'from the state after t = {last * 1e-9:.6f} s' if last is not None else 'from the first state'
         self.live_changes.append(f'{text} {when}')
+        self.live_change_log.append({'from_ns': last + round(self.delay.period_s * 1e9) if last is not None else 0,
+                                     'values': dict(values)})
         self.get_logger().info(f'live change: {text}, {when}: {self.core.describe()}')
+        self.publish_diagnostics()     # at once: the analysis ends its dwell there
 
     def restarted(self, stamp_ns: int) -> None:
         """Sim time jumped back by more than restart_jump_back_s: a new run (plant restarted, replay)."""
@@ -358,6 +363,7 @@ class ControllerNode(Node):
             ('state_age_last_s', repr(self.age_last_s)),
             ('state_age_max_s', repr(self.age_max_s)),
             ('live_changes', '; '.join(self.live_changes) or 'none'),
+            ('live_changes_json', json.dumps(self.live_change_log, default=list)),
         ]
         return values + self.realtime.status_values() + self.rejects.as_key_values()
 

@@ -337,6 +337,7 @@ class LiveAnalyzer:
         self._maxima: list[float] = []
         self._last_road_v = None          # (t, v) of the last road sample seen by the maxima search
         self._segment = _Segment()
+        self._splits: list[float] = []     # live changes of the loop, s: no dwell spans one
         self._closed: list[_Segment] = []  # ended segments waiting for the state to catch up
         self.dwells: list[DwellResult] = []
         self.rejected_dwells = 0           # segments too short to be a dwell, or without states
@@ -415,6 +416,10 @@ class LiveAnalyzer:
         start, end = self._maxima[-2], self._maxima[-1]
         self._maxima = self._maxima[-1:]
         cycle = self._road_cycle(start, end)
+        if any(start < t < end for t in self._splits):
+            cycle = None                  # across a live change: part of neither dwell
+        elif any(t == start for t in self._splits):
+            self._close_segment()
         seg = self._segment
         s = self.settings
         if cycle is not None and seg.cycles:
@@ -455,7 +460,6 @@ class LiveAnalyzer:
 
     def _track_body(self, seg: _Segment) -> None:
         """Body amplitude of each cycle the state has covered; the steady-state test."""
-        s = self.settings
         state_end = self._state.last_time_s
         while seg.body_done < len(seg.cycles) and seg.cycles[seg.body_done].end_s <= state_end:
             cycle = seg.cycles[seg.body_done]
@@ -463,16 +467,47 @@ class LiveAnalyzer:
             if len(rows) >= 4:
                 cycle_freq_hz = 1.0 / (cycle.end_s - cycle.start_s)
                 cycle.body_amplitude_m = abs(first_harmonic(rows[:, 0], rows[:, 2], cycle_freq_hz))
-            if seg.body_done > 0:
-                before = seg.cycles[seg.body_done - 1].body_amplitude_m
-                change = abs(cycle.body_amplitude_m - before) / max(cycle.body_amplitude_m, 1e-300)
-                seg.quiet_run = seg.quiet_run + 1 if change < s.settle_tolerance else 0
-                if seg.quiet_run >= s.settle_cycles and math.isnan(seg.steady_from_s):
-                    seg.steady_index = seg.body_done - s.settle_cycles
-                    seg.steady_from_s = seg.cycles[seg.steady_index].start_s
-            if math.isnan(seg.measured_at_s):
-                self._judge(seg, cycle)
-            seg.body_done += 1
+            self._settle(seg)
+
+    def _settle(self, seg: _Segment) -> None:
+        """The steady-state test and the verdict at cycle seg.body_done, whose body amplitude is known."""
+        s = self.settings
+        cycle = seg.cycles[seg.body_done]
+        if seg.body_done > 0:
+            before = seg.cycles[seg.body_done - 1].body_amplitude_m
+            change = abs(cycle.body_amplitude_m - before) / max(cycle.body_amplitude_m, 1e-300)
+            seg.quiet_run = seg.quiet_run + 1 if change < s.settle_tolerance else 0
+            if seg.quiet_run >= s.settle_cycles and math.isnan(seg.steady_from_s):
+                seg.steady_index = seg.body_done - s.settle_cycles
+                seg.steady_from_s = seg.cycles[seg.steady_index].start_s
+        if math.isnan(seg.measured_at_s):
+            self._judge(seg, cycle)
+        seg.body_done += 1
+
+    def split_at(self, t_s: float) -> None:
+        """The loop changed at t_s (a live parameter change): no dwell spans it.
+
+        The dwell in progress ends with its last road cycle before t_s (measured like any
+        other, if long enough), a cycle across t_s belongs to neither, and the next dwell
+        starts with the first cycle after it, also where the road has not got there yet.
+        """
+        self._splits.append(t_s)
+        seg = self._segment
+        if not seg.cycles or seg.end_s <= t_s:
+            return
+        before = _Segment()
+        for cycle in seg.cycles:
+            if cycle.end_s <= t_s:
+                before.add(cycle)
+        for _ in range(min(seg.body_done, len(before.cycles))):
+            self._settle(before)         # its steady-state test and verdict, on its own cycles
+        after = _Segment()
+        for cycle in seg.cycles:
+            if cycle.start_s >= t_s:
+                after.add(cycle)          # their body amplitudes are tracked again, from the states
+        self._segment = before
+        self._close_segment()
+        self._segment = after
 
     def _judge(self, seg: _Segment, cycle: _Cycle) -> None:
         """The verdict at the end of the cycle just tracked (the first that counts stands)."""

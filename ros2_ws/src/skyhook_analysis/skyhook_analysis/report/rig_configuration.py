@@ -9,6 +9,7 @@ model with its stability, and the exact passive reference.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import dataclass
@@ -34,11 +35,30 @@ class RigConfiguration:
         source: where they came from ('nodes', 'topic', 'none').
         dwell_verdicts_ns: the analysis' verdicts of the run, in order (measured-at
             stamps, ns): a road with end_when_measured ended its dwells by them.
+        live_changes: the parameter changes made during the run, in order, each
+            {'node': 'controller', 'from_ns': first state stamp it acts on, 'values':
+            {name: value}}; `parameters` are the start-up values.
     """
 
     parameters: dict
     source: str = 'nodes'
     dwell_verdicts_ns: tuple = ()
+    live_changes: tuple = ()
+
+    def with_live_change(self, node: str, from_ns: int, values: dict) -> RigConfiguration:
+        return dataclasses.replace(self, live_changes=(*self.live_changes,
+                                                       {'node': node, 'from_ns': int(from_ns), 'values': dict(values)}))
+
+    def changes_before(self, t_ns: float) -> int:
+        """How many live changes act on a state stamped t_ns."""
+        return sum(1 for change in self.live_changes if change['from_ns'] <= t_ns)
+
+    def after_changes(self, count: int) -> RigConfiguration:
+        """The rig as it ran after its first `count` live changes (without the list)."""
+        parameters = {node: dict(values) for node, values in self.parameters.items()}
+        for change in self.live_changes[:count]:
+            parameters.setdefault(change['node'], {}).update(change['values'])
+        return dataclasses.replace(self, parameters=parameters, live_changes=())
 
     def road_profile(self):
         """The road that ran (its dwells ended by the verdicts), None without the road's parameters."""
@@ -126,7 +146,8 @@ class RigConfiguration:
                 f'law {self.law}{compensated}')
 
     def to_json(self) -> str:
-        return json.dumps({'source': self.source, 'parameters': self.parameters}, sort_keys=True)
+        return json.dumps({'source': self.source, 'parameters': self.parameters,
+                           'live_changes': list(self.live_changes)}, sort_keys=True)
 
     @classmethod
     def from_json(cls, text: str, source: str = 'topic') -> RigConfiguration:
@@ -138,7 +159,12 @@ class RigConfiguration:
         document = json.loads(text)
         if not isinstance(document, dict) or not isinstance(document.get('parameters'), dict):
             raise ValueError('not a rig configuration (expected {"parameters": {...}})')
-        return cls(document['parameters'], source)
+        changes = document.get('live_changes', [])
+        if not isinstance(changes, list) or not all(
+                isinstance(c, dict) and isinstance(c.get('from_ns'), int) and isinstance(c.get('values'), dict)
+                and isinstance(c.get('node'), str) for c in changes):
+            raise ValueError('live_changes must be a list of {"node", "from_ns", "values"}')
+        return cls(document['parameters'], source, live_changes=tuple(changes))
 
 
 @dataclass(frozen=True)

@@ -106,7 +106,7 @@ def _reference(what: str, compute, notes: list, *args):
 #: the CSV's columns when no dwell was measured (a measured dwell adds the gap and study columns)
 CSV_COLUMNS = [*TRANSMISSIBILITY_FIELDS, 'replica_peak_ratio', 'replica_harmonic_ratio', 'peak_vs_replica',
                'harmonic_vs_replica', 'offline_max_ratio', 'offline_harmonic_ratio', 'peak_vs_offline',
-               'harmonic_vs_offline', 'response_class', 'cut_short']
+               'harmonic_vs_offline', 'response_class', 'live_changes_in_force', 'cut_short']
 
 
 #: the loop's nodes and the names of their diagnostics statuses
@@ -134,11 +134,15 @@ def run_warnings(node_status: dict) -> list[str]:
         if text != 'none':
             refused.setdefault(text, []).append(node)
     warnings += [f'{", ".join(nodes)}: {text}' for text, nodes in refused.items()]
-    for node in ('plant', 'controller'):
-        changes = node_status.get(LOOP_STATUS[node], {}).get('live_changes', 'none')
-        if changes != 'none':
-            warnings.append(f'the {node}\'s parameters were changed during the run ({changes}): the offline '
-                            'references (replica, DDE, averaging) use the start-up values')
+    changes = node_status.get(LOOP_STATUS['plant'], {}).get('live_changes', 'none')
+    if changes != 'none':
+        warnings.append(f'the plant\'s parameters were changed during the run ({changes}): the offline '
+                        'references (replica, DDE, averaging) use the start-up values')
+    changes = node_status.get(LOOP_STATUS['controller'], {}).get('live_changes', 'none')
+    if changes != 'none':
+        warnings.append(f'the controller\'s parameters were changed during the run ({changes}): no dwell spans a '
+                        'change, each dwell\'s averaging is that of the values it ran with, and the replica, DDE and '
+                        'control-rate study cover the dwells before the first change')
     return warnings
 
 
@@ -183,16 +187,22 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
     b = float(np.median([d.road_amplitude_m for d, _ in results])) if results else 0.01
     notes = []
     warnings = (extent.warnings() if extent else []) + run_warnings(node_status or {})
-    dde = _reference('offline numerics (DDE)', offline_numerics, notes, config, freqs, b) if offline_reference else None
-    replica = _reference('offline replica', offline_replica, notes, config, results) if offline_reference else None
-    study = (_reference('control-rate study', offline_control_rates, notes, config, results, control_rate_divisors,
+    # The offline references run the start-up rig: only the dwells before a live change.
+    first_change_ns = min((c['from_ns'] for c in config.live_changes), default=math.inf)
+    referenced = [r for r in results if r[0].end_s * 1e9 <= first_change_ns]
+    n_ref = len(referenced)
+    dde = (_reference('offline numerics (DDE)', offline_numerics, notes, config, freqs[:n_ref], b)
+           if offline_reference else None)
+    replica = _reference('offline replica', offline_replica, notes, config, referenced) if offline_reference else None
+    study = (_reference('control-rate study', offline_control_rates, notes, config, referenced, control_rate_divisors,
                         settings.spectrum_window_s) if offline_reference and control_rate_divisors else None)
     rows = []
     for i, (dwell, prediction) in enumerate(results):
         m = dwell.measurement
-        dde_max = float(dde.transmissibility_max[i]) if dde is not None else math.nan
-        dde_h1 = float(dde.transmissibility_h1[i]) if dde is not None else math.nan
-        replica_peak, replica_h1 = replica[i] if replica is not None else (math.nan, math.nan)
+        referenced_here = i < n_ref
+        dde_max = float(dde.transmissibility_max[i]) if dde is not None and referenced_here else math.nan
+        dde_h1 = float(dde.transmissibility_h1[i]) if dde is not None and referenced_here else math.nan
+        replica_peak, replica_h1 = replica[i] if replica is not None and referenced_here else (math.nan, math.nan)
         response = dwell.response.as_dict() if dwell.response else {'class': ''}
         row = dwell_comparison(dwell, prediction) | {
             'replica_peak_ratio': replica_peak, 'replica_harmonic_ratio': replica_h1,
@@ -205,7 +215,9 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
         cut_short = extent is not None and extent.cut_short(m.freq_hz)
         if cut_short:
             row['steady'] = False
-        rows.append(row | {'cut_short': cut_short} | gap_columns(row) | (study.columns(i) if study else {}))
+        row['live_changes_in_force'] = config.changes_before(dwell.start_s * 1e9)
+        rows.append(row | {'cut_short': cut_short} | gap_columns(row)
+                    | (study.columns(i) if study and referenced_here else {}))
     # The header also when nothing was measured: a script reading the CSV finds no rows, not no file.
     with open(out / 'transmissibility.csv', 'w', newline='', encoding='utf-8') as handle:
         writer = csv.DictWriter(handle, fieldnames=(list(rows[0]) if rows else CSV_COLUMNS) + ['delay_model'],
