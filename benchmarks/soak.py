@@ -141,11 +141,12 @@ class RecordedRig:
                                 extra_readers={PLANT_STATE: setup.extra_state_subscribers})
         path.write_text(yaml.safe_dump({
             'plant': {'ros__parameters': {
-                'damper_mode': 'force', 'mode': 'lockstep', 'duration_s': float(setup.sim_s),
+                'damper_mode': 'force', 'mode': 'lockstep', 'duration_s': float(setup.sim_s), 'clock_every_n': 1,
                 'command_timeout_s': float(setup.command_timeout_s),
                 **readers['plant'], 'summary_file': str(self.summary_file)}},
+            # no analysis here: the dwells run their length
             'road': {'ros__parameters': {**readers['road'], 'use_sim_time': True, 'stepped_sine': {
-                'freqs_hz': [float(f) for f in freqs], 'dwell_s': dwell_s}}},
+                'freqs_hz': [float(f) for f in freqs], 'dwell_s': dwell_s, 'end_when_measured': False}}},
             'controller': {'ros__parameters': {
                 'use_sim_time': True, 'tau_s': float(setup.tau_s), 'delay_applies_to': 'relative_velocity',
                 **readers['controller']}}}))
