@@ -26,6 +26,7 @@ class ScriptedRig:
         self.events = []
         self.rejected = []
         self.resends = 0
+        self.clocks = []      # clock-only messages
 
     def publish_state(self, t_ns, state, with_clock):
         self.states.append((t_ns, state, with_clock))
@@ -35,6 +36,9 @@ class ScriptedRig:
 
     def resend_state(self, t_ns):
         self.resends += 1
+
+    def publish_clock(self, t_ns):
+        self.clocks.append(t_ns)
 
     def take_command(self):
         return self.pending.pop(0) if self.pending else None
@@ -79,6 +83,25 @@ def test_lockstep_takes_the_command_answering_each_state_and_applies_it():
     assert [t for t, _, _ in rig.states] == [k * H_NS for k in range(21)]
     assert [clock for _, _, clock in rig.states] == [k % 3 == 0 for k in range(21)]
     assert loop.core.applied_force_n == 10.0 and loop.counts['command_timeouts'] == 0
+
+
+class EndingRoadRig(ScriptedRig):
+    """A road node that exits once the clock has reached its last sample, as the road node does."""
+
+    def __init__(self, last_ns):
+        super().__init__()
+        self.last_ns = last_ns
+
+    def road_source_gone(self):
+        seen = [t for t, _, clock in self.states if clock] + self.clocks
+        return max(seen, default=-1) >= self.last_ns
+
+
+def test_a_decimated_clock_tells_the_road_where_the_plant_waits_so_the_road_can_end():
+    rig = EndingRoadRig(last_ns=7 * H_NS)           # the road's last sample: not a clock step of every 3rd
+    loop = make_loop(rig, steps=6, clock_every_n=3)   # road samples at 0..7 ms
+    assert loop.run(20 * H_NS) == 0 and loop.end_reason == 'road ended'
+    assert rig.clocks == [7 * H_NS] and loop.counts['road_underruns'] == 1
 
 
 def test_stale_repeated_and_future_commands_are_told_apart():

@@ -27,6 +27,7 @@ road:
 plant:
   ros__parameters:
     mode: lockstep
+    clock_every_n: 10             # /clock every 10 ms of sim time: the road and the recorder need no more
     substeps: 2
     damper_mode: force            # with the controller's relative_velocity: the paper's delay model
     passive_zeta: 0.15

@@ -33,6 +33,9 @@ class PlantTransport(Protocol):
     def resend_state(self, t_ns: int) -> None:
         """Send the last state again (its answer may have been lost to a late match)."""
 
+    def publish_clock(self, t_ns: int) -> None:
+        """Send the clock alone (a decimated clock, where the loop waits for the road)."""
+
     def publish_signals(self, t_ns: int, signals) -> None:
         """Hand over the derived signals of the step that starts at t_ns."""
 
@@ -287,6 +290,11 @@ class PlantLoop:
         if road.last_stamp_ns is not None and road.last_stamp_ns >= need_ns:
             return None
         self.counts['road_underruns'] += 1
+        if self.last_clock_ns != self.core.time_ns:
+            # A decimated clock: the road goes by /clock, so it must see where the plant waits
+            # (at its end it waits for the clock to reach its last sample).
+            self.last_clock_ns = self.core.time_ns
+            transport.publish_clock(self.core.time_ns)
         started = time.monotonic()
         while not self._stop:
             transport.wait_road(POLL_S)

@@ -164,6 +164,9 @@ class PlantNode(Node):
     def resend_state(self, t_ns: int) -> None:
         self._state_pub.publish(self._state_bytes)
 
+    def publish_clock(self, t_ns: int) -> None:
+        self._clock_pub.publish(self._clock_wire.encode(t_ns))
+
     def publish_signals(self, t_ns: int, signals) -> None:
         self._pending_signals = self._signals_wire.encode(t_ns, *signals.as_tuple())
 
