@@ -13,24 +13,31 @@ ratio of the medians and as the median of each interleaved pair's ratio, which c
 the slow drifts of a shared machine) and what the recorder and the analysis counted.
 
     source scripts/env.sh && python benchmarks/bench_rig.py [--steps 20000] [--repeats 3] [--split] [--udp] [--cpu]
-        [--clock-every-n N [--road-sample-period-s S]]
+        [--clock-every-n N [--road-sample-period-s S]] [--live-view]
 
 --split adds, in each round, the loop with the recorder alone and with the analysis alone;
 --udp the full rig with the recorder and the analysis on UDPv4 (the launcher's
 --observer-transport udp); --clock-every-n the full rig with /clock decimated (and the road
-sampled coarser, --road-sample-period-s); --cpu samples every node's threads and prints, per variant, the
-CPU time each process spends per step (its Python thread, Fast DDS's receive and event
-threads) over the middle of the run. Each run line gives the hypervisor's steal time
-during the run: on a shared VM, rounds with a high steal share are not comparable.
+sampled coarser, --road-sample-period-s); --live-view the closed loop and the full rig each
+with the Foxglove live view beside them and a WebSocket client (tests/live_view_client)
+subscribed to every rig topic, each against the same rig without it in its round; --cpu
+samples every node's threads and prints, per variant, the CPU time each process spends per
+step (its Python thread, Fast DDS's receive and event threads) over the middle of the run.
+Each run line gives the hypervisor's steal time during the run: on a shared VM, rounds with
+a high steal share are not comparable.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import re
+import shutil
+import signal
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -47,17 +54,65 @@ OBSERVERS = ('recorder', 'analysis')
 
 
 CPU_WINDOW = (0.4, 0.9)   # the part of the plant's life whose CPU use --cpu reports (after start-up)
+LIVE_VIEW_CLIENT = Path(__file__).resolve().parents[1] / 'tests' / 'live_view_client'
+
+
+def live_view_client() -> Path:
+    """tests/live_view_client/client.js with its pinned packages (`npm ci` once per package-lock.json)."""
+    if shutil.which('npm') is None or shutil.which('node') is None:
+        raise SystemExit('--live-view needs Node.js and npm on PATH (the WebSocket client is a Node program)')
+    lock = hashlib.sha256((LIVE_VIEW_CLIENT / 'package-lock.json').read_bytes()).hexdigest()
+    stamp = LIVE_VIEW_CLIENT / 'node_modules' / '.skyhook-lock'
+    if not stamp.exists() or stamp.read_text().strip() != lock:
+        subprocess.run(['npm', 'ci', '--no-audit', '--no-fund', '--silent'], cwd=LIVE_VIEW_CLIENT, check=True)
+        stamp.write_text(lock + '\n')
+    return LIVE_VIEW_CLIENT / 'client.js'
+
+
+class LiveView:
+    """The live view node and a client subscribed to every rig topic (counting what it decodes)."""
+
+    def __init__(self, logs: Path, env=None):
+        from skyhook_bringup.node_processes import NodeProcess
+        from skyhook_recording.config import RIG_TOPIC_TYPES
+        self.node = NodeProcess('skyhook_recording', 'live_view_node', logs / 'live_view.log',
+                                {'port': 0, 'use_sim_time': True}, node_name='live_view', env=env)
+        deadline = time.monotonic() + 60.0
+        while not (match := re.search(r'on ws://127\.0\.0\.1:(\d+) ', self.node.log_text())):
+            if time.monotonic() > deadline or self.node.returncode is not None:
+                self.node.stop()
+                raise RuntimeError('the live view did not serve:\n' + self.node.log_text()[-2000:])
+            time.sleep(0.05)
+        self._out = logs / 'client.jsonl'
+        with open(self._out, 'wb') as out:
+            self.client = subprocess.Popen(['node', str(live_view_client()), '--count', f'ws://127.0.0.1:{match[1]}',
+                                            *RIG_TOPIC_TYPES], stdout=out, stderr=subprocess.STDOUT,
+                                           stdin=subprocess.DEVNULL)
+        time.sleep(1.0)      # connected and subscribed (the live view joins the run only once it has started)
+
+    def stop(self) -> str:
+        """Stop both; what the client decoded of the per-step topics."""
+        self.client.send_signal(signal.SIGTERM)
+        self.client.wait(10.0)
+        self.node.stop()
+        counts = {}
+        for line in self._out.read_text(encoding='utf-8').splitlines():
+            if line.startswith('{') and '"counts"' in line:
+                counts = json.loads(line)['counts']
+        return ', '.join(f'{t} {counts.get(t, 0)}' for t in PER_STEP_TOPICS)
 
 
 def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'default',
             sampler: ThreadCpuSampler | None = None, clock_every_n: int = 1,
-            road_sample_period_s: float = 0.001, rt_priority: int = 0, rt_threads: str = 'loop') -> dict:
+            road_sample_period_s: float = 0.001, rt_priority: int = 0, rt_threads: str = 'loop',
+            live_view: bool = False) -> dict:
     """Run the loop with the given observers for `steps` steps; the plant's summary plus counts.
 
     `rt_priority`, `rt_threads`: the loop nodes' (road, plant, controller) SCHED_FIFO
     priority and which of their threads get it; the observers stay at normal priority.
     With the recorder, 'bag' says whether the bag holds every message of every per-step
-    topic.
+    topic. With `live_view`, the live view node (not counted among the readers) and a
+    client of it run beside the rig, and 'live_view' says what the client decoded.
 
     With a sampler, every node process is watched and the result has 'cpu_us_per_step':
     {process: {thread class: CPU us per step}} over CPU_WINDOW of the plant's life.
@@ -77,6 +132,7 @@ def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'def
     # has matched the controller's writer (its ready file), road and plant.
     recorder = analysis = None
     procs = []
+    view = LiveView(logs, observer_env) if live_view else None
     if 'recorder' in observers:
         ready = logs / 'recorder.ready'
         recorder = NodeProcess('skyhook_recording', 'recorder_node', logs / 'recorder.log',
@@ -110,6 +166,9 @@ def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'def
     plant = procs[-1]
     for proc in procs if sampler is not None else ():
         sampler.watch(proc.executable, proc.process.pid)
+    if view is not None and sampler is not None:
+        sampler.watch('live_view_node', view.node.process.pid)
+        sampler.watch('client (node)', view.client.pid)
     try:
         if not wait_all([plant], timeout_s=60.0 + steps / 100.0):
             raise RuntimeError('rig did not finish:\n' + plant.log_text()[-2000:])
@@ -117,10 +176,13 @@ def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'def
             analysis.wait(60.0)        # the analysis finishes by itself once the plant has gone
     finally:
         codes = [p.stop() for p in reversed(procs)][::-1]
+        client_counts = view.stop() if view is not None else None
     if codes[-1] != 0 or not summary.exists():
         raise RuntimeError(f'plant exited with {codes[-1]}:\n' + plant.log_text()[-2000:])
     result = json.loads(summary.read_text())
     result['steal'] = steal_share(ticks_before, machine_cpu_ticks())
+    if client_counts is not None:
+        result['live_view'] = client_counts
     if sampler is not None:
         result['cpu_us_per_step'] = _cpu_per_step(sampler, result['steps_per_s'])
     if recorder is not None:
@@ -200,6 +262,8 @@ def main() -> int:
                              'at normal priority)')
     parser.add_argument('--rt-threads', choices=('loop', 'process'), default='loop',
                         help='with --rt-priority: the loop threads only, or every thread of the loop nodes')
+    parser.add_argument('--live-view', action='store_true',
+                        help='also run the closed loop and the full rig with the Foxglove live view and a client')
     parser.add_argument('--cpu', action='store_true',
                         help='print the CPU time per step of each node process and thread class')
     args = parser.parse_args()
@@ -216,6 +280,10 @@ def main() -> int:
             f', road every {args.road_sample_period_s * 1e3:g} ms' if args.road_sample_period_s != 0.001 else '')
         variants[name] = (OBSERVERS, 'default', {'clock_every_n': args.clock_every_n,
                                                  'road_sample_period_s': args.road_sample_period_s})
+    if args.live_view:
+        live_view_client()
+        variants['closed loop + live view'] = ((), 'default', {'live_view': True})
+        variants['full rig + live view'] = (OBSERVERS, 'default', {'live_view': True})
     if args.rt_priority:
         rt = {'rt_priority': args.rt_priority, 'rt_threads': args.rt_threads}
         variants[f'closed loop, FIFO {args.rt_priority}'] = ((), 'default', rt)
@@ -239,6 +307,8 @@ def main() -> int:
                 notes = f'; recorder: {result["recorder"]}; analysis: {result["analysis"]}'
             if 'bag' in result:
                 notes += f'; {name}: bag {result["bag"]}'
+            if 'live_view' in result:
+                notes += f'; {name}: the client decoded {result["live_view"]}'
         loop = rates['closed loop'][-1]
         print(f'run {repeat + 1}: ' + ', '.join(f'{name} {r[-1]:6.0f} steps/s ({r[-1] / loop:.0%})'
                                                 for name, r in rates.items())
@@ -254,6 +324,14 @@ def main() -> int:
         print(f'median of {args.repeats}: {name} {statistics.median(values):.0f} steps/s against the {reference}\'s '
               f'{loop:.0f}: {statistics.median(values) / loop:.0%}; median of the runs\' ratios {paired:.0%}'
               + (' (target >= 80 %)' if name.startswith('full rig') else ''))
+    for name, values in rates.items():
+        if name.endswith(' + live view'):
+            # the live view's own cost: each run against the same rig without it, in the same round
+            without = rates[name.removesuffix(' + live view')]
+            paired = [v / ref for v, ref in zip(values, without)]
+            print(f'median of {args.repeats}: {name} against the {name.removesuffix(" + live view")} without it: '
+                  f'{statistics.median(values) / statistics.median(without):.0%}; median of the runs\' ratios '
+                  f'{statistics.median(paired):.0%} (rounds: {" / ".join(f"{r:.0%}" for r in paired)})')
     if args.rt_priority:
         fifo = statistics.median(rates[f'closed loop, FIFO {args.rt_priority}'])
         normal = statistics.median(rates['closed loop'])

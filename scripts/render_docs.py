@@ -23,7 +23,7 @@ def parameter_tables() -> dict[str, str]:
     from skyhook_controller.laws import law_class, law_names
     from skyhook_controller.parameters import CONTROLLER, law_parameters
     from skyhook_plant.parameters import PLANT, ROAD
-    from skyhook_recording.parameters import RECORDER, REPLAY
+    from skyhook_recording.parameters import LIVE_VIEW, RECORDER, REPLAY
 
     laws = []
     for name in law_names():
@@ -33,7 +33,7 @@ def parameter_tables() -> dict[str, str]:
     controller = CONTROLLER.markdown() + ''.join(f'\n{text}' for text in laws)
     return {'road_node.md': ROAD.markdown(), 'plant_node.md': PLANT.markdown(), 'controller_node.md': controller,
             'analysis_node.md': ANALYSIS.markdown(), 'recorder_node.md': RECORDER.markdown(),
-            'replay_node.md': REPLAY.markdown()}
+            'replay_node.md': REPLAY.markdown(), 'live_view_node.md': LIVE_VIEW.markdown()}
 
 
 CAMPAIGN_BEGIN = '<!-- BEGIN GENERATED CAMPAIGN KEYS -->'

@@ -17,7 +17,7 @@ from skyhook_bringup.node_processes import NodeProcess
 from skyhook_common.errors import EXIT_BAD_PARAMETER, ParameterError
 from skyhook_controller.parameters import CONTROLLER
 from skyhook_plant.parameters import PLANT, ROAD
-from skyhook_recording.parameters import RECORDER, REPLAY
+from skyhook_recording.parameters import LIVE_VIEW, RECORDER, REPLAY
 
 pytestmark = pytest.mark.integration
 
@@ -29,6 +29,7 @@ NODES = {   # spec, package, executable, valid values of the parameters that hav
     'analysis': (ANALYSIS, 'skyhook_analysis', 'analysis_node', {}),
     'recorder': (RECORDER, 'skyhook_recording', 'recorder_node', {'output': '{tmp}/bag'}),
     'replay': (REPLAY, 'skyhook_recording', 'replay_node', {'bag': SAMPLE_BAG}),
+    'live_view': (LIVE_VIEW, 'skyhook_recording', 'live_view_node', {'port': 0}),
 }
 AT_ONCE = 4
 

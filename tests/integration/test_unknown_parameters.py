@@ -34,6 +34,7 @@ NODES = {   # node: package, executable, (typo, meant), valid values of the para
     'replay': ('skyhook_recording', 'replay_node', ('start_ofset_s', 'start_offset_s'),
                {'bag': str(ROOT / 'bags' / 'paper_sample')}),
     'analysis': ('skyhook_analysis', 'analysis_node', ('windows_s', 'window_s'), {}),
+    'live_view': ('skyhook_recording', 'live_view_node', ('decimate_per_stp', 'decimate_per_step'), {}),
 }
 
 

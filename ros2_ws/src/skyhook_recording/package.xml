@@ -3,10 +3,11 @@
 <package format="3">
   <name>skyhook_recording</name>
   <version>0.2.0</version>
-  <description>Recording and replay of the skyhook rig: rosbag2 bags (MCAP) written, read and repaired, the recorder and replay nodes, and the bag tools (info, compare, rebuild).</description>
+  <description>Recording and replay of the skyhook rig: rosbag2 bags (MCAP) written, read and repaired, the recorder, replay and live view nodes, and the bag tools (info, compare, rebuild).</description>
   <maintainer email="skyhook-rig@example.com">skyhook rig developers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>python3-foxglove-sdk-pip</exec_depend>
   <exec_depend>python3-mcap</exec_depend>
   <exec_depend>python3-rosbags</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

@@ -150,3 +150,16 @@ def test_a_loop_node_that_fails_shuts_the_rig_down_and_says_which(launch_file):
     log, shutdown = on_exit(types.SimpleNamespace(returncode=2), None)
     assert log.kwargs['msg'] == 'error: plant exited with code 2: stopping the rig (see its output above)'
     assert shutdown.kwargs['event'].kwargs['reason'].startswith('plant exited with code 2')
+
+
+def test_live_view_starts_the_live_view_beside_the_rig_with_its_port(launch_file):
+    nodes, _ = _run(launch_file)
+    assert 'live_view_node' not in nodes
+    for argument, port in (('true', 8765), ('9000', 9000)):
+        nodes, params = _run(launch_file, live_view=argument)
+        live_view = nodes['live_view_node']
+        assert live_view.kwargs['parameters'][1] == {'port': port, 'use_sim_time': True}
+        assert 'live_view' not in params, 'not a node of the plan: no reader counts, no section'
+        assert {'road_node', 'plant_node', 'controller_node', 'analysis_node'} < set(nodes)
+    with pytest.raises(ValueError, match='live_view'):
+        _run(launch_file, live_view='eighty')

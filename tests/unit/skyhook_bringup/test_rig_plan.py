@@ -140,3 +140,21 @@ def test_dwells_that_end_when_measured_need_the_analysis_and_a_lockstep_plant(tm
     assert realtime.params['road']['stepped_sine.end_when_measured'] is False
     assert realtime.notes == ['the realtime plant runs every dwell to its stepped_sine.dwell_s (ending dwells when '
                               'measured needs the lockstep plant)']
+
+
+def test_the_launchers_live_view_option_and_its_parameters():
+    from skyhook_bringup.launcher import _live_view_parameters, parse_args
+    from skyhook_bringup.rig_plan import default_config_path
+    assert parse_args([]).live_view is None
+    assert parse_args(['--live-view']).live_view == 8765
+    assert parse_args(['--live-view', '9001']).live_view == 9001
+    with pytest.raises(SystemExit):
+        parse_args(['--live-view', '70000'])
+    params = load_parameters(default_config_path())
+    plan = plan_rig(params, {'live_view': {'decimate_per_step': 5}})
+    assert 'live_view' not in [spec.name for spec in plan.nodes], 'beside the rig: no reader counts'
+    assert plan.params['plant']['min_state_subscribers'] == plan_rig(params).params['plant']['min_state_subscribers']
+    assert _live_view_parameters(plan.params, 9001) == {'decimate_per_step': 5, 'port': 9001, 'use_sim_time': True}
+    assert _live_view_parameters(plan_rig(params).params, 8765) == {'port': 8765, 'use_sim_time': True}
+    with pytest.raises(LaunchError, match='decimate_per_stepp'):
+        _live_view_parameters(plan_rig(params, {'live_view': {'decimate_per_stepp': 5}}).params, 8765)

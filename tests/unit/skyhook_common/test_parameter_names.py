@@ -11,10 +11,10 @@ from skyhook_common import parameter_names as names
 from skyhook_common.errors import ParameterError
 from skyhook_controller.parameters import CONTROLLER
 from skyhook_plant.parameters import PLANT, ROAD
-from skyhook_recording.parameters import RECORDER, REPLAY
+from skyhook_recording.parameters import LIVE_VIEW, RECORDER, REPLAY
 
 SPECS = {'plant': PLANT, 'road': ROAD, 'controller': CONTROLLER, 'recorder': RECORDER, 'replay': REPLAY,
-         'analysis': ANALYSIS}
+         'analysis': ANALYSIS, 'live_view': LIVE_VIEW}
 
 
 def test_the_registry_names_every_node_and_its_spec():

@@ -19,9 +19,9 @@ def test_every_declared_parameter_is_in_its_node_page():
     from skyhook_analysis.parameters import ANALYSIS
     from skyhook_controller.parameters import CONTROLLER
     from skyhook_plant.parameters import PLANT, ROAD
-    from skyhook_recording.parameters import RECORDER, REPLAY
+    from skyhook_recording.parameters import LIVE_VIEW, RECORDER, REPLAY
     pages = {'road_node': ROAD, 'plant_node': PLANT, 'controller_node': CONTROLLER, 'analysis_node': ANALYSIS,
-             'recorder_node': RECORDER, 'replay_node': REPLAY}
+             'recorder_node': RECORDER, 'replay_node': REPLAY, 'live_view_node': LIVE_VIEW}
     for page, spec in pages.items():
         text = (ROOT / 'docs' / 'nodes' / f'{page}.md').read_text(encoding='utf-8')
         rows = [line for line in spec.markdown().splitlines() if line.startswith('| `')]

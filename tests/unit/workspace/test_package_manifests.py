@@ -20,7 +20,7 @@ ROSDEP_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'matplotlib':
                'yaml': 'python3-yaml', 'numba': 'python3-numba', 'mcap': 'python3-mcap',
                'mcap_ros2': 'python3-mcap-ros2-support', 'rosbags': 'python3-rosbags',
                'dask': 'python3-dask', 'distributed': 'python3-distributed', 'pyarrow': 'python3-pyarrow',
-               'threadpoolctl': 'python3-threadpoolctl'}
+               'threadpoolctl': 'python3-threadpoolctl', 'foxglove': 'python3-foxglove-sdk-pip'}
 EXEC_TAGS = ('depend', 'exec_depend')
 # What a package runs rather than imports: the bringup starts every node's package, and
 # `ros2 launch` comes from ros2launch.

@@ -6,6 +6,7 @@ Starts the same nodes from the same parameter file as the project's launcher
     ros2 launch skyhook_bringup rig.launch.py delay_model:=coefficient tau_s:=0.02
     ros2 launch skyhook_bringup rig.launch.py delay_model:=passive profile:=harmonic freq_hz:=1.3
     ros2 launch skyhook_bringup rig.launch.py freqs_hz:="[1.0, 1.3, 5.0]" record:=true bag:=/tmp/run1
+    ros2 launch skyhook_bringup rig.launch.py live_view:=true     # Foxglove app: ws://localhost:8765
 The analysis node writes its report into report_dir when the plant has finished; then
 the launch shuts down (the recorder, if any, finalizes its bag).
 """
@@ -27,6 +28,7 @@ from launch_ros.actions import Node
 from skyhook_bringup.rig_plan import (
     ANALYSIS,
     CONTROLLER,
+    LIVE_VIEW,
     OBSERVER_TRANSPORT_ENV,
     PLANT,
     RECORDER,
@@ -54,6 +56,7 @@ ARGUMENTS = [
     ('record', 'false', 'record every rig topic with the recorder: true | false'),
     ('bag', 'skyhook_rig_bag', 'bag directory the recorder writes (must not exist)'),
     ('observer_transport', 'default', 'DDS transport of the recorder and the analysis: default | udp'),
+    ('live_view', 'false', 'serve the rig to the Foxglove app (live_view_node): false | true (port 8765) | a port'),
     ('report_dir', 'skyhook_rig_report', 'where the analysis node writes report.md, CSV, PNG ("" = no report)'),
     ('rt_priority', '0', 'SCHED_FIFO priority of the loop nodes (road, plant, controller; 0 = normal scheduling)'),
     ('rt_cpus', '', 'CPUs to pin the loop nodes to, e.g. "1" ("" = no pinning)'),
@@ -150,10 +153,28 @@ def _nodes(context):
         *_watched(Node(package=PLANT.package, executable=PLANT.executable, name=PLANT.name, output='screen',
                        parameters=[merged]), PLANT.name),
     ]
+    live_view = _live_view_port(arg['live_view'])
+    if live_view is not None:
+        # Beside the rig: it joins once the run has started and is stopped with the launch.
+        nodes.append(Node(package=LIVE_VIEW.package, executable=LIVE_VIEW.executable, name=LIVE_VIEW.name,
+                          output='screen', parameters=[merged, {'port': live_view, 'use_sim_time': True}],
+                          additional_env=observer_env))
     if plan.with_controller:
         nodes += _watched(Node(package=CONTROLLER.package, executable=CONTROLLER.executable, name=CONTROLLER.name,
                                output='screen', parameters=[merged]), CONTROLLER.name)
     return nodes
+
+
+def _live_view_port(text: str) -> int | None:
+    """The live_view argument: None (false), 8765 (true) or the port given."""
+    text = text.strip().lower()
+    if text in ('false', '0', 'no', ''):
+        return None
+    if text in ('true', 'yes'):
+        return 8765
+    if not text.isdigit() or not 0 < int(text) <= 65535:
+        raise ValueError(f"live_view '{text}' must be true, false or a TCP port")
+    return int(text)
 
 
 def generate_launch_description():

@@ -27,12 +27,15 @@ from skyhook_bringup.node_processes import LAUNCHER_DOMAIN_IDS, NodeProcess, Nod
 from skyhook_bringup.rig_plan import (
     ANALYSIS,
     CONTROLLER,
+    LIVE_VIEW,
     OBSERVER_TRANSPORT_ENV,
     OBSERVERS,
     PLANT,
     RECORDER,
     ROAD,
     LaunchError,
+    check_node_parameters,
+    declared_only,
     default_config_path,
     delay_model_overrides,
     ends_when_measured,
@@ -46,6 +49,7 @@ from skyhook_common.topics import PLANT_STATE as PLANT_STATE_TOPIC
 from skyhook_controller.compensation import COMPENSATIONS
 
 READY_TIMEOUT_S = 60.0
+LIVE_VIEW_PORT = 8765
 REPORT_TIMEOUT_S = 600.0   # the analysis node's report includes the offline numerics
 EXIT_STOPPED = 130         # stopped by the user (Ctrl-C, SIGTERM, SIGHUP), as a shell reports SIGINT
 
@@ -177,6 +181,9 @@ def parse_args(argv):
                         help='DDS transport of the recorder and the analysis: default (Fast DDS: shared memory '
                              'on this host) or udp (UDPv4 loopback; faster for the loop on the 2-core test '
                              'machine, see docs/benchmarks.md)')
+    parser.add_argument('--live-view', type=_port, nargs='?', const=LIVE_VIEW_PORT, default=None, metavar='PORT',
+                        help=f'serve the rig live to the Foxglove app on ws://127.0.0.1:PORT (default '
+                             f'{LIVE_VIEW_PORT}): the live view node, beside the rig; the loop never waits for it')
     parser.add_argument('--controller-restarts', type=int, default=0, metavar='N',
                         help='restart a controller that dies during the run, up to N times (HIL: the plant '
                              'damps on its fail-safe meanwhile); default 0: a dead node ends the run')
@@ -228,6 +235,16 @@ def _link_options(args) -> network_link.LinkOptions | None:
         raise network_link.LinkUnavailable(f'--controller-netns {network_link.NO_PRIVILEGE}')
     options.check()
     return options
+
+
+def _port(text: str) -> int:
+    try:
+        port = int(text)
+    except ValueError:
+        port = -1
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f'must be a TCP port 0-65535 (0: a free one), got {text!r}')
+    return port
 
 
 def _rt_priority(text: str):
@@ -298,6 +315,7 @@ def run(args, stops: StopRequests) -> int:
     link_options = _link_options(args)
     plan = plan_rig(load_parameters(config), overrides, record=record)
     params, specs, duration_s, with_controller = plan.params, plan.nodes, plan.duration_s, plan.with_controller
+    live_view_params = _live_view_parameters(params, args.live_view) if args.live_view is not None else None
 
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
@@ -335,7 +353,11 @@ def run(args, stops: StopRequests) -> int:
     failed = []
     recorder_lost = False
     refused = None
+    live_view = None
+    live_view_lost = False
     try:
+        if args.live_view is not None:
+            live_view = _start_live_view(live_view_params, out, OBSERVER_TRANSPORT_ENV[args.observer_transport])
         for spec in specs:
             if spec is ROAD and record:
                 _wait_for_file(ready_file, processes, stops)
@@ -359,6 +381,7 @@ def run(args, stops: StopRequests) -> int:
             if restarts_left and CONTROLLER in specs:
                 restarts_left -= _respawn_controller(processes, specs, out, run_params, restarts_left, link)
             recorder_lost = _check_processes(processes, recorder_lost)
+            live_view_lost = _check_live_view(live_view, live_view_lost)
             if partition is not None:
                 partition.poll(clock.sim_time_s)
             progress.update(clock.sim_time_s)
@@ -384,6 +407,11 @@ def run(args, stops: StopRequests) -> int:
             code = proc.stop(grace_s=REPORT_TIMEOUT_S if proc.name == ANALYSIS.name else 5.0, urgency=stops.urgency)
             if code != 0 and not (stops and code in (-signal.SIGKILL, -signal.SIGINT)):
                 failed.append((proc.name, code, proc.log_path))
+        if live_view is not None:     # the last: it shows the analysis' last results too
+            processes.append(live_view)
+            code = live_view.stop(grace_s=5.0, urgency=stops.urgency)
+            if code != 0 and not (stops and code in (-signal.SIGKILL, -signal.SIGINT)):
+                failed.append((live_view.name, code, live_view.log_path))
         clock.close()
         _close_link(link, partition, out)
         if record:
@@ -406,6 +434,42 @@ def run(args, stops: StopRequests) -> int:
         print(f'error: the analysis node wrote no report; see {analysis.log_path}', file=sys.stderr)
         return 1
     return 0
+
+
+def _live_view_parameters(params: dict, port: int) -> dict:
+    """The live view's parameters (--live-view): its section of the configuration and `-p live_view:...`,
+    checked as the rig's nodes' are, with `port` and sim time.
+
+    Raises:
+        LaunchError: a name the live view does not declare.
+    """
+    shared = params.get('**', {})
+    values = dict(params.get(LIVE_VIEW.name, shared))
+    check_node_parameters(LIVE_VIEW.name, values, shared)
+    return {**declared_only(LIVE_VIEW.name, values), 'port': port, 'use_sim_time': True}
+
+
+def _start_live_view(values: dict, out: Path, env: dict) -> NodeProcess:
+    """The live view node; it joins the rig once the run has started, so it may start first."""
+    return NodeProcess(LIVE_VIEW.package, LIVE_VIEW.executable, out / 'logs' / f'{LIVE_VIEW.name}.log', values,
+                       node_name=LIVE_VIEW.name, env={**os.environ, **env} if env else None)
+
+
+def _check_live_view(proc, lost: bool) -> bool:
+    """A live view that refused its configuration (its port taken) stops the launch; one that failed
+    otherwise is reported once, and the rig goes on without it (the launcher exits 1 at the end).
+
+    Raises:
+        NodeRefused: it exited with 2.
+    """
+    if proc is None or proc.returncode in (None, 0):
+        return lost
+    if proc.returncode == 2:
+        _check_processes([proc], False)
+    if not lost:
+        print(f'\nwarning: the live view exited with code {proc.returncode} (see {proc.log_path}); the rig goes '
+              'on without it', file=sys.stderr)
+    return True
 
 
 def _respawn_controller(processes, specs, out: Path, run_params: Path, restarts_left: int, link=None) -> int:

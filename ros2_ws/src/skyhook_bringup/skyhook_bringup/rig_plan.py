@@ -53,6 +53,8 @@ CONTROLLER = NodeSpec('skyhook_controller', 'controller_node', 'controller')
 RECORDER = NodeSpec('skyhook_recording', 'recorder_node', 'recorder')
 ANALYSIS = NodeSpec('skyhook_analysis', 'analysis_node', 'analysis')
 OBSERVERS = (RECORDER, ANALYSIS)
+#: the Foxglove live view (--live-view): beside the rig, not of it: no reader count, no back-pressure
+LIVE_VIEW = NodeSpec('skyhook_recording', 'live_view_node', 'live_view')
 #: the nodes of the closed loop: the ones --rt-priority puts under SCHED_FIFO (observers stay normal)
 LOOP_NODES = (ROAD, PLANT, CONTROLLER)
 # --observer-transport udp: Fast DDS's own switch, for the observers' processes only; the

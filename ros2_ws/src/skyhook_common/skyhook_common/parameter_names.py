@@ -41,6 +41,7 @@ NODE_PARAMETERS = {
     'recorder': 'skyhook_recording.parameters:RECORDER',
     'replay': 'skyhook_recording.parameters:REPLAY',
     'analysis': 'skyhook_analysis.parameters:ANALYSIS',
+    'live_view': 'skyhook_recording.parameters:LIVE_VIEW',
 }
 
 

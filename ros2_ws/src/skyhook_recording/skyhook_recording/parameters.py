@@ -1,4 +1,4 @@
-"""The recorder and replay nodes' parameters (declared, checked and documented from here).
+"""The recorder, replay and live view nodes' parameters (declared, checked and documented from here).
 
 The config objects (config.py) check what a single range cannot: topic specs, remaps,
 compression names against the writer's.
@@ -46,4 +46,12 @@ REPLAY = ParameterSpec('replay', [
     Parameter('clock_silent_timeout_s', 10.0, f'follow mode: stop when the followed {CLOCK} has not advanced for '
               'this long after it started (0 = never)', 's', **NON_NEGATIVE),
     Parameter('qos_depth', RIG_QOS_DEPTH, 'keep-last depth of the reliable publishers', minimum=1),
+])
+
+LIVE_VIEW = ParameterSpec('live_view', [
+    Parameter('port', 8765, 'TCP port of the Foxglove WebSocket server, on 127.0.0.1 only (0: a free port, '
+              'logged)', minimum=0, maximum=65535),
+    Parameter('decimate_per_step', 10, 'send every N-th message of the per-step topics (/road/profile, '
+              '/plant/state, /plant/signals, /damper/command, /clock; 1 = every one); the other topics whole',
+              minimum=1),
 ])
