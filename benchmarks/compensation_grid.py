@@ -16,7 +16,12 @@ Runs without compensation use the compiled loop (the replica's floats, 50 times
 faster) for the harmonic dwells. Then (`--cost`) the controller core's cost per step,
 plain against compensated, interleaved rounds on the same states.
 
+Then (`--limits`) the first loss of boundedness along tau of each variant: the delays
+LIMIT_TAUS_S scanned up to the first at which a dwell from rest of either band grows
+beyond 1 m, then bisected LIMIT_BISECTIONS times between the last bounded and that one.
+
 Run: source scripts/env.sh && python benchmarks/compensation_grid.py [--workers 2] [--json out.json] [--cost]
+     [--no-grid --limits]
 """
 
 from __future__ import annotations
@@ -185,6 +190,51 @@ def markdown(table: list[dict]) -> str:
     return '\n'.join(lines)
 
 
+#: delays scanned for the first loss of boundedness (then bisected), s
+LIMIT_TAUS_S = (0.02, 0.03, 0.04, 0.05, 0.07, 0.1, 0.15, 0.2, 0.3)
+LIMIT_BISECTIONS = 3
+
+
+def unbounded_at(params: dict) -> float | None:
+    """The first frequency of the bands (wheel-hop band first, where the loop goes first)
+    at which a dwell from rest grows without bound; None if every dwell stays bounded."""
+    for freq_hz in WHEEL_FREQS_HZ + BODY_FREQS_HZ:
+        if math.isinf(harmonic_dwell(params, freq_hz)['body']):
+            return freq_hz
+    return None
+
+
+def stability_limit(variant) -> dict:
+    """Along tau: the largest scanned delay with every dwell of both bands bounded, and
+    the smallest at which one grows without bound (bisected between the two)."""
+    label, model, values = variant
+    base = {**MODELS[model], **values}
+    bounded, unbounded, where = 0.0, None, None
+    for tau in LIMIT_TAUS_S:
+        freq = unbounded_at({**base, 'tau_s': tau})
+        if freq is not None:
+            unbounded, where = tau, freq
+            break
+        bounded = tau
+    if unbounded is not None:
+        for _ in range(LIMIT_BISECTIONS):
+            tau = round(0.5 * (bounded + unbounded), 4)
+            freq = unbounded_at({**base, 'tau_s': tau})
+            if freq is None:
+                bounded = tau
+            else:
+                unbounded, where = tau, freq
+    return {'compensation': label, 'model': model, 'bounded_up_to_s': bounded, 'unbounded_from_s': unbounded,
+            'unbounded_freq_hz': where}
+
+
+def stability_limits(workers: int) -> list[dict]:
+    from skyhook_analysis.numerics.discrete_loop import precompile
+    precompile()
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        return list(pool.map(stability_limit, VARIANTS))
+
+
 def step_costs(repeats: int, steps: int) -> list[tuple[str, float, list[float]]]:
     """Per-step cost of ControllerCore.step (us), plain and compensated, interleaved rounds."""
     from skyhook_analysis.numerics.replica import simulate
@@ -231,7 +281,9 @@ def main() -> None:
     parser.add_argument('--workers', type=int, default=os.cpu_count() or 1, help='processes for the grid')
     parser.add_argument('--json', help='write the table (with every dwell) to this file')
     parser.add_argument('--cost', action='store_true', help='measure the per-step cost too')
-    parser.add_argument('--no-grid', action='store_true', help='only the cost')
+    parser.add_argument('--no-grid', action='store_true', help='not the grid (only --cost and --limits)')
+    parser.add_argument('--limits', action='store_true', help='the first loss of boundedness along tau of each '
+                        'variant (dwells from rest in both bands)')
     parser.add_argument('--repeats', type=int, default=5, help='interleaved rounds of the cost measurement')
     parser.add_argument('--steps', type=int, default=4000, help='states per round of the cost measurement')
     args = parser.parse_args()
@@ -246,7 +298,15 @@ def main() -> None:
         if args.json:
             with open(args.json, 'w', encoding='utf-8') as out:
                 json.dump(table, out, indent=1)
-    if args.cost or args.no_grid:
+    if args.limits:
+        t0 = time.perf_counter()
+        print('\n| model | compensation | every dwell bounded up to | a dwell unbounded from (Hz) |\n|---|---|---|---|')
+        for row in stability_limits(args.workers):
+            unbounded = (f"{1e3 * row['unbounded_from_s']:g} ms ({row['unbounded_freq_hz']:g})"
+                         if row['unbounded_from_s'] is not None else f'beyond {1e3 * LIMIT_TAUS_S[-1]:g} ms')
+            print(f"| {row['model']} | {row['compensation']} | {1e3 * row['bounded_up_to_s']:g} ms | {unbounded} |")
+        print(f'(limits computed in {time.perf_counter() - t0:.0f} s)')
+    if args.cost or (args.no_grid and not args.limits):
         print('\n| ControllerCore.step | us per step (median) | rounds |\n|---|---|---|')
         for name, median, values in step_costs(args.repeats, args.steps):
             print(f"| {name} | {median:.1f} | {' / '.join(f'{v:.1f}' for v in values)} |")
