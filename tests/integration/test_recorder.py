@@ -16,6 +16,7 @@ from rosbags.rosbag2 import Reader as RosbagsReader
 from rosbags.typesys import Stores, get_typestore
 
 from skyhook_bringup.node_processes import NodeProcess, find_executable
+from skyhook_common.topics import RIG_QOS_DEPTH
 from skyhook_recording import BagError, BagReader, leading_time_ns
 
 pytestmark = pytest.mark.integration
@@ -88,6 +89,10 @@ def test_rosbags_and_mcap_ros2_read_topics_types_counts_and_values(synthetic_bag
         assert {c.topic: c.msgcount for c in reader.connections} == published
         qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
         assert all(q and q[0].reliability.name == 'RELIABLE' for q in qos.values())
+        # Discovery reports no history; on the per-step topics the bag records the contract's
+        histories = {topic: (q[0].history.name, q[0].depth) for topic, q in qos.items()}
+        assert histories == {'/clock': ('KEEP_LAST', RIG_QOS_DEPTH), '/plant/state': ('KEEP_LAST', RIG_QOS_DEPTH),
+                             '/synthetic/extra0': ('UNKNOWN', 0)}, histories
         k = 1234
         conn = [c for c in reader.connections if c.topic == '/plant/state']
         raw = [raw for _, _, raw in reader.messages(connections=conn)][k]

@@ -23,6 +23,7 @@ from pathlib import Path
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from skyhook_common import topics as rig
 from skyhook_common.errors import EXIT_BAD_PARAMETER, EXIT_RUNTIME_FAILURE, ParameterError
 from skyhook_common.node_support import ProgressReporter, refuse_unknown_parameters, run_node
 from skyhook_common.ros import DirectReader, ServiceResponder, drop_time_source_subscription
@@ -65,9 +66,21 @@ def message_class(msgtype: str):
                             f'is its package installed and sourced?') from None
 
 
-def offered_qos(profile) -> OfferedQos:
-    """rclpy QoSProfile (as the graph reports a publisher's) -> bag OfferedQos."""
-    return OfferedQos(history=profile.history.name.lower(), depth=int(profile.depth),
+#: topics whose writers keep the last RIG_QOS_DEPTH messages (the topic contract): the bag says so
+KEEP_LAST_RIG_DEPTH = (*rig.JOINT_STATE_LAYOUTS, rig.CLOCK)
+
+
+def offered_qos(profile, topic: str = '') -> OfferedQos:
+    """rclpy QoSProfile (as the graph reports a publisher's) -> bag OfferedQos.
+
+    Discovery does not carry a writer's history (it reports 'unknown', depth 0); on the
+    rig's per-step topics the history is the contract's, keep-last RIG_QOS_DEPTH, and the
+    bag records that, so a player that takes the offer publishes with a burst's depth.
+    """
+    history, depth = profile.history.name.lower(), int(profile.depth)
+    if topic in KEEP_LAST_RIG_DEPTH and history == 'unknown':
+        history, depth = 'keep_last', rig.RIG_QOS_DEPTH
+    return OfferedQos(history=history, depth=depth,
                       reliability=profile.reliability.name.lower(),
                       durability=profile.durability.name.lower(),
                       deadline_ns=profile.deadline.nanoseconds, lifespan_ns=profile.lifespan.nanoseconds,
@@ -230,7 +243,7 @@ class Recorder(Node):
     def _add_to_bag(self, topic: _Topic) -> int:
         """Register the topic in the bag at its first message, with its publishers' QoS."""
         infos = self.get_publishers_info_by_topic(topic.name)
-        profiles = [offered_qos(i.qos_profile) for i in infos if i.topic_type == topic.msgtype]
+        profiles = [offered_qos(i.qos_profile, topic.name) for i in infos if i.topic_type == topic.msgtype]
         return self.writer.add_topic(topic.name, message_type(topic.msgtype), profiles)
 
     def _housekeeping(self) -> None:
