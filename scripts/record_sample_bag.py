@@ -46,9 +46,11 @@ def main() -> int:
     overrides = logs / 'sample_overrides.yaml'
     readers = reader_counts(['controller', 'recorder', 'road', 'plant'])
     overrides.write_text(yaml.safe_dump({
-        'plant': {'ros__parameters': {'damper_mode': 'force', **readers['plant']}},
+        # every step's /clock, and dwells of their full length (no analysis runs here)
+        'plant': {'ros__parameters': {'damper_mode': 'force', 'clock_every_n': 1, **readers['plant']}},
         'road': {'ros__parameters': {**readers['road'], 'stepped_sine': {
-            'freqs_hz': [float(f) for f in args.freqs_hz], 'dwell_s': [float(args.dwell_s)]}}},
+            'freqs_hz': [float(f) for f in args.freqs_hz], 'dwell_s': [float(args.dwell_s)],
+            'end_when_measured': False}}},
         'controller': {'ros__parameters': {'use_sim_time': True, **readers['controller']}}}))
     files = [params_file, overrides]
     # the controller answers whoever asks: start it first, the recorder is ready once it matched

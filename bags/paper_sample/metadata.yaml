@@ -5,7 +5,7 @@ rosbag2_bagfile_information:
     nanoseconds: 8000000000
   starting_time:
     nanoseconds_since_epoch: 0
-  message_count: 40026
+  message_count: 40028
   topics_with_message_count:
   - topic_metadata:
       name: /diagnostics
@@ -28,14 +28,14 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-    message_count: 22
+    message_count: 24
   - topic_metadata:
       name: /road/profile
       type: sensor_msgs/msg/JointState
       serialization_format: cdr
       offered_qos_profiles:
-      - history: unknown
-        depth: 0
+      - history: keep_last
+        depth: 100000
         reliability: reliable
         durability: volatile
         deadline:
@@ -56,8 +56,8 @@ rosbag2_bagfile_information:
       type: rosgraph_msgs/msg/Clock
       serialization_format: cdr
       offered_qos_profiles:
-      - history: unknown
-        depth: 0
+      - history: keep_last
+        depth: 100000
         reliability: reliable
         durability: volatile
         deadline:
@@ -78,8 +78,8 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       serialization_format: cdr
       offered_qos_profiles:
-      - history: unknown
-        depth: 0
+      - history: keep_last
+        depth: 100000
         reliability: reliable
         durability: volatile
         deadline:
@@ -100,8 +100,8 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       serialization_format: cdr
       offered_qos_profiles:
-      - history: unknown
-        depth: 0
+      - history: keep_last
+        depth: 100000
         reliability: reliable
         durability: volatile
         deadline:
@@ -122,8 +122,8 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       serialization_format: cdr
       offered_qos_profiles:
-      - history: unknown
-        depth: 0
+      - history: keep_last
+        depth: 100000
         reliability: reliable
         durability: volatile
         deadline:
@@ -149,7 +149,7 @@ rosbag2_bagfile_information:
       nanoseconds_since_epoch: 0
     duration:
       nanoseconds: 8000000000
-    message_count: 40026
+    message_count: 40028
   custom_data:
     lost_messages: '0'
     missed_before_first: '0'
