@@ -189,6 +189,10 @@ def write_parameters(path: Path, params: dict) -> Path:
     return path
 
 
+#: how long the analysis may take, beyond its parameter_timeout_s, to send its first verdict, s
+ANALYSIS_START_S = 15.0
+
+
 def ends_when_measured(road_params: dict) -> bool:
     """Whether the road is a stepped sine whose dwells end once the analysis has measured them."""
     return road_params.get('profile') == 'stepped_sine' and road_params.get('stepped_sine.end_when_measured') is True
@@ -304,6 +308,11 @@ def plan_rig(params: dict, overrides: Mapping[str, Mapping] = (), record: bool =
         if not with_analysis:
             raise LaunchError('road: stepped_sine.end_when_measured needs the live analysis, which this rig does '
                               'not run (set it to false)')
+        # The road waits for the analysis' first verdict, which waits for the rig's parameters:
+        # the lockstep plant must wait for the road that long.
+        analysis_wait_s = float(params[ANALYSIS.name].get('parameter_timeout_s', 30.0)) + ANALYSIS_START_S
+        params[PLANT.name]['road_timeout_s'] = max(float(params[PLANT.name].get('road_timeout_s', 10.0)),
+                                                   analysis_wait_s)
         if params[PLANT.name].get('mode') == 'realtime':
             # A realtime plant cannot wait for a road held back by the verdicts.
             params[ROAD.name]['stepped_sine.end_when_measured'] = False
