@@ -46,3 +46,20 @@ def tool(executable: str, *args: str) -> subprocess.CompletedProcess:
     from skyhook_bringup.node_processes import find_executable
     return subprocess.run([str(find_executable('skyhook_recording', executable)), *args], capture_output=True,
                           text=True, timeout=120)
+
+
+def analyse_replayed_bag(bag: Path, out: Path, **analysis_parameters) -> dict:
+    """A fresh analysis node fed from `bag` by a replay (its measurement topics and the rig
+    configuration, at 4x): the analysis.json it writes into `out`."""
+    from skyhook_common import topics
+    played = [topics.ROAD_PROFILE, topics.PLANT_STATE, topics.PLANT_SIGNALS, topics.DAMPER_COMMAND,
+              topics.RIG_CONFIGURATION]
+    analysis = NodeProcess('skyhook_analysis', 'analysis_node', out / 'analysis.log',
+                           {'report_dir': str(out), 'use_sim_time': True, 'parameter_timeout_s': 60.0,
+                            **analysis_parameters})
+    replay = NodeProcess('skyhook_recording', 'replay_node', out / 'replay.log',
+                         {'bag': str(bag), 'topics': played, 'rate': 4.0,
+                          'wait_for_subscribers_s': 30.0, 'reply_timeout_s': 60.0})
+    assert replay.wait(120) == 0, replay.log_text()[-2000:]
+    assert analysis.wait(180) == 0, analysis.log_text()[-2000:]
+    return json.loads((out / 'analysis.json').read_text())

@@ -10,6 +10,7 @@ import math
 import pytest
 import rclpy
 from rclpy.serialization import deserialize_message
+from recording_helpers import analyse_replayed_bag
 from rig_fixture import Rig
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
@@ -17,7 +18,6 @@ from test_live_parameters import set_parameter
 from topic_probe import TopicProbe
 
 from skyhook_analysis.report.rig_configuration import Predictions, RigConfiguration
-from skyhook_bringup.node_processes import NodeProcess
 from skyhook_common import topics
 from skyhook_common.stamps import stamp_to_ns
 from skyhook_recording import BagReader
@@ -84,16 +84,6 @@ def test_the_bag_holds_the_change_and_its_replay_splits_the_dwells_at_the_same_s
         configs = [json.loads(deserialize_message(bytes(m.data), String).data)
                    for m in reader.messages([topics.RIG_CONFIGURATION])]
     assert configs[-1]['live_changes'] == live['configuration']['live_changes']
-    replay_topics = [topics.ROAD_PROFILE, topics.PLANT_STATE, topics.PLANT_SIGNALS, topics.DAMPER_COMMAND,
-                     topics.RIG_CONFIGURATION]
-    analysis = NodeProcess('skyhook_analysis', 'analysis_node', tmp_path / 'analysis.log',
-                           {'report_dir': str(tmp_path), 'use_sim_time': True, 'parameter_timeout_s': 60.0,
-                            'control_rate_divisors': [1]})
-    replay = NodeProcess('skyhook_recording', 'replay_node', tmp_path / 'replay.log',
-                         {'bag': str(root / 'bag'), 'topics': replay_topics, 'rate': 4.0,
-                          'wait_for_subscribers_s': 30.0, 'reply_timeout_s': 60.0})
-    assert replay.wait(120) == 0, replay.log_text()[-2000:]
-    assert analysis.wait(180) == 0, analysis.log_text()[-2000:]
-    replayed = json.loads((tmp_path / 'analysis.json').read_text())
+    replayed = analyse_replayed_bag(root / 'bag', tmp_path, control_rate_divisors=[1])
     keys = ('freq_hz', 'peak_ratio', 'harmonic_ratio', 'averaging_ratio', 'live_changes_in_force', 'window_s')
     assert [{k: d[k] for k in keys} for d in replayed['dwells']] == [{k: d[k] for k in keys} for d in live['dwells']]

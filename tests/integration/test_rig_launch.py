@@ -7,11 +7,11 @@ import subprocess
 import sys
 
 import pytest
+from recording_helpers import analyse_replayed_bag
 
 from skyhook_analysis.live.spectrum import RESPONSE_CLASSES
 from skyhook_analysis.live.transmissibility import measure_dwell
 from skyhook_analysis.numerics.replica import setup_from_parameters
-from skyhook_bringup.node_processes import NodeProcess
 from skyhook_bringup.rig_plan import load_parameters
 from skyhook_common import topics
 from skyhook_common.vehicle import QuarterCarParams
@@ -142,16 +142,7 @@ def test_each_dwell_crosses_the_topic_and_lands_in_the_bag(paper_run):
 
 def test_the_replayed_bag_gives_the_same_table_as_the_live_run(paper_run, tmp_path):
     out, _, live = paper_run
-    replay_topics = [topics.ROAD_PROFILE, topics.PLANT_STATE, topics.PLANT_SIGNALS, topics.DAMPER_COMMAND,
-                     topics.RIG_CONFIGURATION]
-    analysis = NodeProcess('skyhook_analysis', 'analysis_node', tmp_path / 'analysis.log',
-                           {'report_dir': str(tmp_path), 'use_sim_time': True, 'parameter_timeout_s': 60.0})
-    replay = NodeProcess('skyhook_recording', 'replay_node', tmp_path / 'replay.log',
-                         {'bag': str(out / 'bag'), 'topics': replay_topics, 'rate': 4.0,
-                          'wait_for_subscribers_s': 30.0, 'reply_timeout_s': 60.0})
-    assert replay.wait(120) == 0, replay.log_text()[-2000:]
-    assert analysis.wait(180) == 0, analysis.log_text()[-2000:]
-    replayed = json.loads((tmp_path / 'analysis.json').read_text())
+    replayed = analyse_replayed_bag(out / 'bag', tmp_path)
     assert replayed['configuration']['source'] == 'topic'
     keys = ('freq_hz', 'peak_ratio', 'harmonic_ratio', 'harmonic_phase_rad', 'steady', 'averaging_ratio',
             'averaging_stable', 'replica_peak_ratio', 'offline_max_ratio', 'weighted_body_accel_rms_mps2')
