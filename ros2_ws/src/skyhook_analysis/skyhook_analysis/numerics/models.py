@@ -10,6 +10,9 @@ c_min, and vr = x2' - x1':
 
 and ``passive``: F = c vr with a constant coefficient. At tau = 0 the three delayed models
 coincide (the undelayed on-off law).
+
+A law may carry the controller's delay compensation (skyhook_controller.compensation):
+the state predictor (``force``) or the phase lead (every delay model).
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import numpy as np
 
 from skyhook_common import delay_models
 from skyhook_common.errors import ParameterError, require_non_negative, require_positive
+from skyhook_controller.compensation import CompensationConfig
 
 DELAY_MODELS = tuple(delay_models.DELAY_MODELS)
 ALL_MODELS = delay_models.MODEL_NAMES
@@ -46,11 +50,14 @@ class DamperLaw:
         tau_s: transport delay, s (>= 0); ignored by 'passive'.
         passive_zeta: damping ratio of the passive damper (used when model='passive';
             None means the vehicle's zeta_max).
+        compensation: the controller's delay compensation; None or kind 'none' is the
+            plain law, and it is inactive at tau = 0 (as in the controller).
     """
 
     model: str = 'paper'
     tau_s: float = 0.01
     passive_zeta: float | None = None
+    compensation: CompensationConfig | None = None
 
     def __post_init__(self):
         require_model('delay_model', self.model)
@@ -58,6 +65,18 @@ class DamperLaw:
         if self.passive_zeta is not None:
             object.__setattr__(self, 'passive_zeta',
                                require_non_negative('passive_zeta', self.passive_zeta))
+        if self.compensation is not None and not self.compensation.enabled:
+            object.__setattr__(self, 'compensation', None)
+        if self.compensation is not None:
+            allowed = {'predictor': ('force',), 'phase_lead': ('paper', 'force', 'coefficient')}[self.compensation.kind]
+            if self.model not in allowed:
+                raise ParameterError('compensation', self.compensation.kind,
+                                     f"is modelled with delay model {' or '.join(allowed)}, not '{self.model}'")
+
+    @property
+    def compensated(self) -> CompensationConfig | None:
+        """The compensation in effect: None when there is none or tau is 0."""
+        return self.compensation if self.tau_s > 0.0 else None
 
     @property
     def switches_on_current_state(self) -> bool:
@@ -74,7 +93,8 @@ class DamperLaw:
         if self.model == 'passive':
             zeta = 'zeta_max' if self.passive_zeta is None else f'zeta={self.passive_zeta:g}'
             return f'passive ({zeta})'
-        return f'skyhook, delay model {self.model}, tau={self.tau_s * 1e3:g} ms'
+        compensated = f', {self.compensation.describe()}' if self.compensated else ''
+        return f'skyhook, delay model {self.model}, tau={self.tau_s * 1e3:g} ms{compensated}'
 
 
 def validate_frequencies(freqs_hz, name: str = 'freqs_hz') -> np.ndarray:
