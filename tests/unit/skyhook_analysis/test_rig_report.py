@@ -10,6 +10,7 @@ import pytest
 from skyhook_analysis.live.analyzer import AnalysisSettings, DelayMeter, LiveAnalyzer
 from skyhook_analysis.report.rig_configuration import Predictions, RigConfiguration
 from skyhook_analysis.report.rig_report import run_warnings, write_report
+from skyhook_common.errors import ParameterError
 from skyhook_common.vehicle import QuarterCarParams
 from skyhook_plant.road import profile_from_parameters
 
@@ -161,15 +162,29 @@ def test_a_run_with_nothing_measured_says_so_and_still_writes_the_csv_header(tmp
     assert (tmp_path / 'transmissibility.png').stat().st_size > 5_000
 
 
-def test_a_compensated_run_gets_the_replica_but_no_uncompensated_theory():
-    """Averaging and the DDE model the plain law: against them the compensation would look like a gap."""
-    from skyhook_analysis.report.rig_configuration import configuration_problem, theory_problem
+def test_a_compensated_run_is_predicted_with_its_compensation_or_not_at_all():
+    """The averaging models the compensator the controller runs; what it does not model gets no
+    prediction: against the plain law's, the compensation would look like a gap to theory."""
+    from skyhook_analysis.numerics.averaging import predict_transmissibility
+    from skyhook_analysis.report.rig_configuration import Predictions, configuration_problem, theory_problem
     from skyhook_analysis.report.rig_report import offline_numerics
-    config = RigConfiguration({'plant': PLANT, 'road': ROAD, 'controller': {
-        **CONTROLLER, 'delay_applies_to': 'command', 'compensation': 'predictor'}})
-    assert 'compensation predictor' in config.label()
-    assert configuration_problem(config) is None
-    assert "no prediction for compensation 'predictor'" in theory_problem(config)
-    assert offline_numerics(config, [1.25], 0.01) is None
-    plain = RigConfiguration({'plant': PLANT, 'road': ROAD, 'controller': CONTROLLER})
-    assert theory_problem(plain) is None and 'compensation' not in plain.label()
+    from skyhook_controller.compensation import CompensationConfig
+    controller = {**CONTROLLER, 'delay_applies_to': 'command', 'tau_s': 0.02, 'compensation': 'predictor',
+                  'compensation_road': 'held'}
+    config = RigConfiguration({'plant': PLANT, 'road': ROAD, 'controller': controller})
+    assert 'compensation predictor(road=held' in config.label()
+    assert configuration_problem(config) is None and theory_problem(config) is None
+    predicted = Predictions(config).at(12.5).averaging_ratio
+    compensated = predict_transmissibility(config.vehicle, 'force', 0.02, [12.5],
+                                           compensation=CompensationConfig('predictor', road='held'))
+    plain = predict_transmissibility(config.vehicle, 'force', 0.02, [12.5])
+    assert predicted == compensated.transmissibility[0]
+    assert abs(predicted / plain.transmissibility[0] - 1.0) > 0.5     # 20 ms: the plain law hops at 12.5 Hz
+    with pytest.raises(ParameterError, match="'compensation'.*not modelled by the DDE"):
+        offline_numerics(config, [1.25], 0.01)
+    semi_active = RigConfiguration({'plant': {**PLANT, 'damper_mode': 'semi_active'}, 'road': ROAD,
+                                    'controller': controller})
+    assert configuration_problem(semi_active) is None
+    assert "'compensation' = 'predictor'" in theory_problem(semi_active)
+    plain_config = RigConfiguration({'plant': PLANT, 'road': ROAD, 'controller': CONTROLLER})
+    assert theory_problem(plain_config) is None and 'compensation' not in plain_config.label()

@@ -22,18 +22,27 @@ do not depend on the choice of (a, theta) or (P, Q) coordinates (a != 0).
 
 For a passive damper the steady state of this averaged system is the harmonic balance of
 a linear system, i.e. the exact frequency response (test: 1e-9).
+
+In phasor form (a velocity is Re(V e^(j t1))) a delay multiplies V by e^(-j w tau), so
+each delay model applies the law to phasors made from the state's (`law_velocities`). The
+controller's delay compensation enters the same way, in its continuous-time limit
+(numerics.compensation): the phase lead multiplies the velocities the law sees by
+L(j w); the state predictor subtracts its road error E from the state, undelayed.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import optimize
 
+from skyhook_analysis.numerics.compensation import lead_response, predictor_error_phasor
 from skyhook_analysis.numerics.models import DamperLaw, validate_frequencies, validate_road_amplitude
 from skyhook_common.vehicle import QuarterCarParams
+from skyhook_controller.compensation import CompensationConfig
 from skyhook_plant.quarter_car import accelerations, passive_frequency_response
 
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(12)
@@ -41,12 +50,10 @@ _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(12)
 RESIDUAL_TOL = 1e-10
 
 
-def _switch_phases(p2, q2, pr, qr, shift):
-    """t1 in [0, 2pi) where x2' or xr' (evaluated at t1 - shift) is zero."""
-    t2 = -math.atan2(q2, p2) + shift
-    tr = -math.atan2(qr, pr) + shift
-    pts = np.array([t2, t2 + math.pi, tr, tr + math.pi])
-    return np.mod(pts, 2.0 * math.pi)
+def _zero_phases(phasor) -> np.ndarray:
+    """t1 in [0, 2pi) where Re(phasor e^(j t1)) is zero."""
+    first = 0.5 * math.pi - np.angle(phasor)
+    return np.mod(np.array([first, first + math.pi]), 2.0 * math.pi)
 
 
 def _quadrature_nodes(breaks):
@@ -74,13 +81,45 @@ def _state_at(y, t1, w):
     return x2 - xr, v2 - vr, x2, v2
 
 
+@functools.lru_cache(maxsize=256)
+def _predictor_error(params, freq_hz, tau_s, road, road_amplitude_m):
+    """Velocity phasors (E_v1, E_v2) of the ideal predictor's error (numerics.compensation)."""
+    error = predictor_error_phasor(params, freq_hz, tau_s, road, road_amplitude_m)
+    return complex(error[1]), complex(error[3])
+
+
+def law_velocities(params: QuarterCarParams, law: DamperLaw, freq_hz: float, v2, vr,
+                   road_amplitude_m: float = 1.0):
+    """Phasors (switching x2', switching vr, the force's vr) of the law, from the state's (v2, vr).
+
+    A velocity is Re(V e^(j w t)); a delay tau multiplies its phasor by e^(-j w tau), the
+    phase lead by L(j w), and the ideal predictor subtracts its road error (the law then
+    acts on the state less the error, undelayed). The passive damper's force is on vr.
+    """
+    if law.model == 'passive':
+        return v2, vr, vr
+    w = 2.0 * math.pi * freq_hz
+    compensation = law.compensated
+    if compensation is not None and compensation.kind == 'predictor':
+        e1, e2 = _predictor_error(params, freq_hz, law.tau_s, compensation.road, road_amplitude_m)
+        return v2 - e2, vr - (e2 - e1), vr - (e2 - e1)
+    lead = (lead_response(law.tau_s, compensation.lead_pole_ratio, freq_hz)
+            if compensation is not None else 1.0)
+    seen = lead * np.exp(-1j * w * law.tau_s)
+    if law.model == 'paper':
+        return v2, vr, seen * vr
+    if law.model == 'force':
+        return seen * v2, seen * vr, seen * vr
+    return seen * v2, seen * vr, vr
+
+
 def averaged_rates(params: QuarterCarParams, law: DamperLaw, freq_hz: float, y,
                    road_amplitude_m: float = 1.0) -> np.ndarray:
     """Averaged slow flow d(P2, Q2, Pr, Qr)/dt1 at the frozen amplitudes y.
 
     Args:
         params: vehicle parameters.
-        law: delay model and tau (or passive).
+        law: delay model and tau (or passive), with its compensation if any.
         freq_hz: excitation frequency, Hz.
         y: (P2, Q2, Pr, Qr), m: Cartesian amplitudes of x2 and xr.
         road_amplitude_m: road amplitude b, m.
@@ -89,27 +128,22 @@ def averaged_rates(params: QuarterCarParams, law: DamperLaw, freq_hz: float, y,
     """
     w = 2.0 * math.pi * freq_hz
     y = np.asarray(y, dtype=float)
-    delay_phase = w * law.tau_s
+    switch2, switchr, force_vr = law_velocities(params, law, freq_hz, 1j * w * complex(y[0], y[1]),
+                                                1j * w * complex(y[2], y[3]), road_amplitude_m)
     if law.model == 'passive':
         breaks = np.empty(0)
     else:
-        shift = 0.0 if law.model == 'paper' else delay_phase
-        breaks = _switch_phases(*y, shift)
+        breaks = np.concatenate([_zero_phases(switch2), _zero_phases(switchr)])
     nodes, weights, mid, _ = _quadrature_nodes(breaks)
     x1, v1, x2, v2 = _state_at(y, nodes, w)
-    vr = v2 - v1
     if law.model == 'passive':
-        force = law.passive_coefficient(params) * vr
+        force = law.passive_coefficient(params) * (v2 - v1)
     else:
-        _, v1d, _, v2d = _state_at(y, nodes - delay_phase, w)
-        vrd = v2d - v1d
         # Coefficient per piece from the switching function at the piece's midpoint.
-        if law.model == 'paper':
-            _, m1, _, m2 = _state_at(y, mid, w)
-        else:
-            _, m1, _, m2 = _state_at(y, mid - delay_phase, w)
-        coeff = np.where(m2 * (m2 - m1) >= 0.0, params.c_max, params.c_min)[:, None]
-        force = coeff * (vr if law.model == 'coefficient' else vrd)
+        rotation = np.exp(1j * mid)
+        on = (switch2 * rotation).real * (switchr * rotation).real >= 0.0
+        coeff = np.where(on, params.c_max, params.c_min)[:, None]
+        force = coeff * (force_vr * np.exp(1j * nodes)).real
     x_in = road_amplitude_m * np.cos(nodes)
     v_in = -road_amplitude_m * w * np.sin(nodes)
     a1, a2 = accelerations(params, x1, v1, x2, v2, x_in, v_in, force)
@@ -269,11 +303,12 @@ def solve_steady_state(params: QuarterCarParams, law: DamperLaw, freqs_hz,
 
 
 def sweep_tau(params: QuarterCarParams, model: str, freq_hz: float, taus_s,
-              road_amplitude_m: float = 0.01) -> AveragingResult:
+              road_amplitude_m: float = 0.01, compensation: CompensationConfig | None = None) -> AveragingResult:
     """Steady states at one frequency continued along a list of delays.
 
     Returns an AveragingResult whose arrays run over taus_s (freqs_hz repeats freq_hz);
-    its `law` is the law at taus_s[0]. Use `taus_s` beside it for the axis.
+    its `law` is the law at taus_s[0]. Use `taus_s` beside it for the axis. A
+    compensation is tuned to each tau, as the controller tunes it.
     """
     taus = np.asarray(taus_s, dtype=float)
     b = validate_road_amplitude(road_amplitude_m)
@@ -283,7 +318,7 @@ def sweep_tau(params: QuarterCarParams, model: str, freq_hz: float, taus_s,
     eig = np.zeros((taus.size, 4), dtype=complex)
     messages = []
     for i, tau in enumerate(taus):
-        law = DamperLaw(model=model, tau_s=float(tau))
+        law = DamperLaw(model=model, tau_s=float(tau), compensation=compensation)
         guesses = [ys[i - 1]] if i else []
         guesses += [passive_guess(params, f, c, b) for c in
                     (params.c_max, 0.5 * (params.c_min + params.c_max), params.c_min)]
@@ -293,15 +328,15 @@ def sweep_tau(params: QuarterCarParams, model: str, freq_hz: float, taus_s,
         if res >= RESIDUAL_TOL:
             messages.append(f'tau {tau:g} s: not converged (residual {res:.2e}): {msg}')
     return AveragingResult(
-        freqs_hz=np.full(taus.size, f), law=DamperLaw(model=model, tau_s=float(taus[0])),
+        freqs_hz=np.full(taus.size, f), law=DamperLaw(model=model, tau_s=float(taus[0]), compensation=compensation),
         road_amplitude_m=b, a2=np.hypot(ys[:, 0], ys[:, 1]), theta2=np.arctan2(ys[:, 1], ys[:, 0]),
         ar=np.hypot(ys[:, 2], ys[:, 3]), thetar=np.arctan2(ys[:, 3], ys[:, 2]),
         residual=residual, converged=residual < RESIDUAL_TOL, eigenvalues=eig, messages=messages)
 
 
 def predict_transmissibility(params: QuarterCarParams, delay_model: str, tau_s: float, freqs_hz,
-                             road_amplitude_m: float = 0.01,
-                             passive_zeta: float | None = None) -> AveragingResult:
+                             road_amplitude_m: float = 0.01, passive_zeta: float | None = None,
+                             compensation: CompensationConfig | None = None) -> AveragingResult:
     """Averaging prediction of the body transmissibility for what the rig runs.
 
     The call the live analysis node makes: amplitudes, phases, stability (eigenvalues of
@@ -315,8 +350,10 @@ def predict_transmissibility(params: QuarterCarParams, delay_model: str, tau_s: 
         road_amplitude_m: road amplitude b, m (> 0); the transmissibility does not
             depend on it.
         passive_zeta: damping ratio of a passive damper (delay_model 'passive').
+        compensation: the controller's delay compensation (None: none).
     Raises:
-        ParameterError: invalid model, tau, frequencies or amplitude.
+        ParameterError: invalid model, tau, frequencies or amplitude, or a compensation
+            the averaging does not model with this delay model.
     """
-    law = DamperLaw(model=delay_model, tau_s=tau_s, passive_zeta=passive_zeta)
+    law = DamperLaw(model=delay_model, tau_s=tau_s, passive_zeta=passive_zeta, compensation=compensation)
     return solve_steady_state(params, law, freqs_hz, road_amplitude_m)

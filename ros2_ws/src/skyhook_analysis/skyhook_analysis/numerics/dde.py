@@ -177,6 +177,8 @@ def car_tuple(params: QuarterCarParams):
 
 def _configs(params, law, freqs, b, options):
     """Per-frequency configuration rows for the kernel."""
+    if law.compensated is not None:
+        raise ParameterError('compensation', law.compensated.kind, 'is not modelled by the DDE numerics')
     n = freqs.size
     periods = 1.0 / freqs
     h_max = options.max_step_s

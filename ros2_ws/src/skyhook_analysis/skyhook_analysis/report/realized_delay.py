@@ -40,10 +40,12 @@ def link_label(config: RigConfiguration) -> str:
 def measured_delay_predictions(config: RigConfiguration, freqs_hz, road_amplitude_m: float, summary: dict,
                                with_dde: bool = True) -> dict | None:
     """Averaging (and DDE) predictions at the measured mean realized delay, with the band
-    from its 5th and 95th percentiles; None when there is nothing to re-run."""
+    from its 5th and 95th percentiles; None when there is nothing to re-run (also for a
+    compensated law: its compensator stays tuned to the configured tau, which the
+    references at another delay do not model)."""
     realized = summary['realized']
     if not freqs_hz or not realized['count'] or theory_problem(config) or config.passive \
-            or config.law != 'skyhook_on_off':
+            or config.law != 'skyhook_on_off' or config.compensation != 'none':
         return None
     from skyhook_analysis.numerics.averaging import predict_transmissibility
     taus = {'mean': realized['mean'], 'p5': realized['p5'], 'p95': realized['p95']}

@@ -4,7 +4,8 @@ The live analysis node reads the plant's and the controller's ROS parameters (an
 road's, when there is a road node) and builds a `RigConfiguration`: the vehicle, the delay
 model the plant/controller combination runs, the effective (rounded) delay, the law.
 `Predictions` gives, at any frequency, the first-order averaging prediction for that
-model with its stability, and the exact passive reference.
+model (with the controller's delay compensation, if any) with its stability, and the
+exact passive reference.
 """
 
 from __future__ import annotations
@@ -16,7 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from skyhook_analysis.numerics.averaging import predict_transmissibility
+from skyhook_analysis.numerics.averaging import solve_steady_state
+from skyhook_analysis.numerics.models import DamperLaw
 from skyhook_common.errors import ParameterError
 from skyhook_common.vehicle import QuarterCarParams
 from skyhook_plant.quarter_car import passive_transmissibility
@@ -115,6 +117,19 @@ class RigConfiguration:
         return 'none' if self.passive else str(self.controller.get('compensation', 'none'))
 
     @property
+    def damper_law(self) -> DamperLaw:
+        """The law the continuous-time references model: delay model, effective tau, compensation.
+
+        Raises:
+            ParameterError: an invalid combination, or a compensation they do not model.
+        """
+        if self.passive:
+            return DamperLaw(model='passive', passive_zeta=self.passive_zeta)
+        from skyhook_controller.compensation import CompensationConfig
+        return DamperLaw(model=self.delay_model, tau_s=self.effective_tau_s,
+                         compensation=CompensationConfig.from_parameters(self.controller))
+
+    @property
     def tau_s(self) -> float:
         """The configured delay, s (0 for a passive damper)."""
         return 0.0 if self.passive else float(self.controller.get('tau_s', 0.01))
@@ -141,7 +156,10 @@ class RigConfiguration:
             return 'rig configuration unknown (no parameters from the nodes or the bag)'
         if self.passive:
             return f'passive damper, zeta = {self.passive_zeta:g}'
-        compensated = f', compensation {self.compensation}' if self.compensation != 'none' else ''
+        compensated = ''
+        if self.compensation != 'none':
+            from skyhook_controller.compensation import CompensationConfig
+            compensated = f', compensation {CompensationConfig.from_parameters(self.controller).describe()}'
         return (f'{self.delay_model} delay model, tau = {self.effective_tau_s:g} s (configured {self.tau_s:g} s), '
                 f'law {self.law}{compensated}')
 
@@ -198,7 +216,7 @@ class Predictions:
         self.reference_c = self.vehicle.damping_from_ratio(config.passive_zeta)
         self.averaged = config.passive or config.law in AVERAGED_LAWS
         self.note = '' if self.averaged else f'no averaging prediction for law {config.law}'
-        self.model = config.delay_model
+        self.law = config.damper_law
         self._previous: list[float] = []
 
     def at(self, freq_hz: float) -> Prediction:
@@ -206,9 +224,7 @@ class Predictions:
         if not self.averaged:
             return Prediction(math.nan, False, math.nan, passive)
         freqs = self._previous[-2:] + [freq_hz]
-        result = predict_transmissibility(self.vehicle, self.model, self.config.effective_tau_s, freqs,
-                                          self.road_amplitude_m,
-                                          passive_zeta=self.config.passive_zeta if self.model == 'passive' else None)
+        result = solve_steady_state(self.vehicle, self.law, freqs, self.road_amplitude_m)
         self._previous.append(freq_hz)
         return Prediction(float(result.transmissibility[-1]), bool(result.stable[-1]),
                           float(result.max_real_eigenvalue[-1]), passive)
@@ -217,10 +233,7 @@ class Predictions:
         """Averaging transmissibility along freqs_hz (NaN when the law is not averaged)."""
         if not self.averaged:
             return np.full(len(freqs_hz), math.nan)
-        result = predict_transmissibility(self.vehicle, self.model, self.config.effective_tau_s, freqs_hz,
-                                          self.road_amplitude_m,
-                                          passive_zeta=self.config.passive_zeta if self.model == 'passive' else None)
-        return result.transmissibility
+        return solve_steady_state(self.vehicle, self.law, freqs_hz, self.road_amplitude_m).transmissibility
 
 
 def relative_difference(value: float, reference: float) -> float:
@@ -269,11 +282,14 @@ def configuration_problem(config: RigConfiguration) -> str | None:
 def theory_problem(config: RigConfiguration) -> str | None:
     """Why the continuous-time references (averaging, the DDE) do not apply to `config`, or None.
 
-    They model the law uncompensated: a compensated run compared with them would show the
-    compensation as a gap to theory, so a compensated run gets none.
+    They model the compensation the controller runs (numerics.compensation) where the
+    delay model allows; a compensation they do not model gets no prediction, rather than
+    the uncompensated law's (which would show the compensation as a gap to theory).
     """
     problem = configuration_problem(config)
-    if problem is None and config.compensation != 'none':
-        problem = (f"averaging and the DDE model the law without compensation: no prediction for "
-                   f"compensation '{config.compensation}' (the replica runs it)")
+    if problem is None:
+        try:
+            _ = config.damper_law
+        except ParameterError as err:
+            problem = f'averaging and the DDE do not model this run ({err}); the replica runs it'
     return problem

@@ -42,10 +42,7 @@ def offline_numerics(config: RigConfiguration, freqs_hz, road_amplitude_m: float
     if not freqs_hz or theory_problem(config) or config.law not in ('skyhook_on_off', 'passive'):
         return None
     from skyhook_analysis.numerics.dde import DdeOptions, simulate_dde_batch
-    from skyhook_analysis.numerics.models import DamperLaw
-    law = DamperLaw(model=config.delay_model, tau_s=config.effective_tau_s,
-                    passive_zeta=config.passive_zeta if config.passive else None)
-    result = simulate_dde_batch(config.vehicle, law, list(freqs_hz), road_amplitude_m,
+    result = simulate_dde_batch(config.vehicle, config.damper_law, list(freqs_hz), road_amplitude_m,
                                 DdeOptions(protocol='steady', initial='passive'))
     return result
 
