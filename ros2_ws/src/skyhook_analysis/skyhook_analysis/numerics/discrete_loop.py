@@ -207,6 +207,8 @@ def simulate_compiled(setup: RigSetup, profile, duration_s: float, windows_s, pe
     """
     reason = unsupported(setup)
     if reason:
+        if setup.compensation is not None and setup.compensation.enabled:
+            raise ParameterError('compensation', setup.compensation.kind, f'cannot run compiled: {reason}')
         raise ParameterError('law', setup.law.name if setup.law else None, f'cannot run compiled: {reason}')
     if isinstance(period_divisor, bool) or int(period_divisor) != period_divisor or period_divisor < 1:
         raise ParameterError('period_divisor', period_divisor, 'must be a whole number >= 1')
