@@ -159,3 +159,18 @@ def test_the_launchers_live_view_option_and_its_parameters():
     assert _live_view_parameters(plan_rig(params).params, 8765) == {'port': 8765, 'use_sim_time': True}
     with pytest.raises(LaunchError, match='decimate_per_stepp'):
         _live_view_parameters(plan_rig(params, {'live_view': {'decimate_per_stepp': 5}}).params, 8765)
+
+
+def test_config_takes_a_path_or_a_shipped_preset_and_every_preset_plans():
+    from skyhook_bringup.rig_plan import PRESETS, config_path, default_config_path
+    assert config_path('paper') == default_config_path()
+    assert config_path('some/where.yaml').as_posix() == 'some/where.yaml'
+    with pytest.raises(LaunchError, match="--config 'bogus': no such file or preset .*compensation"):
+        config_path('bogus')
+    for name in PRESETS:
+        assert config_path(name).exists(), name
+        plan_rig(load_parameters(config_path(name)))
+    compensated = plan_rig(load_parameters(config_path('compensation'))).params['controller']
+    assert (compensated['compensation'], compensated['delay_applies_to'], compensated['tau_s']) == \
+        ('predictor', 'command', 0.02)
+    assert compensated['compensation_damper_mode'] == 'force'      # from the plant, by the plan

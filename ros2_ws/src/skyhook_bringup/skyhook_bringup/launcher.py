@@ -31,10 +31,12 @@ from skyhook_bringup.rig_plan import (
     OBSERVER_TRANSPORT_ENV,
     OBSERVERS,
     PLANT,
+    PRESETS,
     RECORDER,
     ROAD,
     LaunchError,
     check_node_parameters,
+    config_path,
     declared_only,
     default_config_path,
     delay_model_overrides,
@@ -159,7 +161,9 @@ class ClockWatch:
 def parse_args(argv):
     parser = argparse.ArgumentParser(
         prog='rig', description='Run the skyhook rig end to end: road, plant (and controller), with report.')
-    parser.add_argument('--config', type=Path, default=None, help='ROS parameter file (default: config/paper.yaml)')
+    parser.add_argument('--config', default=None,
+                        help='ROS parameter file, or the name of a shipped preset: '
+                             + '; '.join(f'{name}: {what}' for name, what in PRESETS.items()))
     parser.add_argument('--out', type=Path, default=Path('out/rig'), help='output folder (default: out/rig)')
     parser.add_argument('--mode', choices=('lockstep', 'realtime'), default=None, help='plant stepping mode')
     parser.add_argument('--delay-model', choices=MODEL_NAMES, default=None,
@@ -282,7 +286,7 @@ def main(argv=None) -> int:
 
 
 def run(args, stops: StopRequests) -> int:
-    config = args.config or default_config_path()
+    config = config_path(args.config) if args.config else default_config_path()
     if args.controller_restarts < 0:
         raise LaunchError(f'--controller-restarts must be >= 0, got {args.controller_restarts}')
     overrides: dict = {}

@@ -32,6 +32,9 @@ from skyhook_common.parameter_names import (
 from skyhook_plant.parameters import PLANT as PLANT_PARAMETERS
 
 DEFAULT_CONFIG = 'paper.yaml'
+#: the parameter files shipped in skyhook_bringup/config, by name (`--config NAME`)
+PRESETS = {'paper': "the paper's rig, the main job (default)",
+           'compensation': 'the force delay model at 20 ms with the state predictor, body and wheel-hop bands'}
 
 
 class LaunchError(RuntimeError):
@@ -98,16 +101,34 @@ def reader_counts(nodes: Iterable[str], extra_readers: Mapping[str, int] | None 
     return counts
 
 
-def default_config_path() -> Path:
-    """config/paper.yaml from the installed share folder (or the source tree)."""
+def _shipped_config_folder() -> Path:
+    """The config folder of skyhook_bringup: the installed share folder, or the source tree."""
     try:
         from ament_index_python.packages import get_package_share_directory
-        path = Path(get_package_share_directory('skyhook_bringup')) / 'config' / DEFAULT_CONFIG
-        if path.exists():
-            return path
+        folder = Path(get_package_share_directory('skyhook_bringup')) / 'config'
+        if (folder / DEFAULT_CONFIG).exists():
+            return folder
     except (ImportError, LookupError):
         pass
-    return Path(__file__).resolve().parents[1] / 'config' / DEFAULT_CONFIG
+    return Path(__file__).resolve().parents[1] / 'config'
+
+
+def default_config_path() -> Path:
+    """config/paper.yaml from the installed share folder (or the source tree)."""
+    return _shipped_config_folder() / DEFAULT_CONFIG
+
+
+def config_path(value: str) -> Path:
+    """A parameter file given as a path, or as the name of a shipped preset ('compensation').
+
+    Raises:
+        LaunchError: a bare name that is no preset.
+    """
+    if '/' in value or value.endswith(('.yaml', '.yml')):
+        return Path(value)
+    if value not in PRESETS:
+        raise LaunchError(f"--config {value!r}: no such file or preset (presets: {', '.join(PRESETS)})")
+    return _shipped_config_folder() / f'{value}.yaml'
 
 
 def load_parameters(path: Path) -> dict:

@@ -390,12 +390,17 @@ def _configuration_lines(config: RigConfiguration, delay) -> list[str]:
              f'passive reference zeta = {config.passive_zeta:g}.']
     if not config.passive:
         c = config.controller
+        from skyhook_controller.compensation import CompensationConfig
+        compensation = CompensationConfig.from_parameters(c)
+        unmatched = ('n/a (a compensated command carries the predicted or led relative velocity, which no '
+                     'measured state has).' if compensation.enabled else 'n/a (no commands matched).')
         lines += ['', f'Controller: law `{config.law}`, delay_applies_to `{c.get("delay_applies_to")}`, '
-                      f'initial_command `{c.get("initial_command", "c_min")}`.', '',
+                      f'initial_command `{c.get("initial_command", "c_min")}`, delay compensation '
+                      f'`{compensation.describe()}`.', '',
                   f'Delay: configured tau = {config.tau_s:g} s, effective (whole control periods) '
                   f'{config.effective_tau_s:g} s, realized (measured from the commands against the states) '
                   + (f'{delay.realized_delay_s:.6f} s (spread {delay.spread_s:.2g} s over '
-                     f'{len(delay.lags_ns)} sampled commands).' if delay.lags_ns else 'n/a (no commands matched).')]
+                     f'{len(delay.lags_ns)} sampled commands).' if delay.lags_ns else unmatched)]
     road = config.parameters.get('road')
     if road:
         shown = {k: road[k] for k in sorted(road) if k.startswith(('profile', 'stepped_sine', 'harmonic', 'sample'))}
