@@ -258,6 +258,8 @@ def step_costs(repeats: int, steps: int) -> list[tuple[str, float, list[float]]]
                      (f'predictor held, force, tau {1e3 * tau:g} ms', 'command',
                       (tau, CompensationConfig('predictor', road='held'))),
                      (f'predictor zero, semi_active, tau {1e3 * tau:g} ms', 'command',
+                      (tau, CompensationConfig('predictor', damper_mode='semi_active'))),
+                     (f'predictor zero, semi_active, rk4 every period, tau {1e3 * tau:g} ms', 'command',
                       (tau, CompensationConfig('predictor', damper_mode='semi_active')))]
     variants += [('phase lead, command', 'command', (0.01, CompensationConfig('phase_lead'))),
                  ('plain, relative_velocity', 'relative_velocity', None),
@@ -268,6 +270,8 @@ def step_costs(repeats: int, steps: int) -> list[tuple[str, float, list[float]]]
             tau, compensation = spec if spec else (0.01, None)
             core = ControllerCore(make_law('skyhook_on_off', car), car, DelayConfig(tau_s=tau, applies_to=applies_to),
                                   compensation=compensation)
+            if 'rk4 every period' in name:
+                core.predictor.use_coeff_maps = False
             step = core.step
             t0 = time.perf_counter()
             for stamp, state in zip(stamps, states):

@@ -193,6 +193,33 @@ def test_the_fast_linear_map_and_the_step_by_step_prediction_agree_to_rounding(r
     assert (np.max(differences, axis=0) / np.ptp(result.states, axis=0)).max() < 1e-13
 
 
+@pytest.mark.parametrize('road, law', [('held', 'skyhook_on_off'), ('zero', 'skyhook_continuous')])
+def test_the_semi_active_periods_by_map_and_by_rk4_agree_to_rounding(road, law):
+    """semi_active: one period's map per held coefficient (as many as an on-off law holds) is
+    rk4_period to rounding; a continuous law, whose coefficients repeat only where clipped to c_min or
+    c_max, falls back to rk4 for the others."""
+    delay = DelayConfig(tau_s=0.02, applies_to='command')
+    compensation = CompensationConfig('predictor', road=road, damper_mode='semi_active')
+    plant = PlantConfig(damper_mode='semi_active')
+    result = simulate(PAPER, plant, HarmonicRoad(amplitude_m=0.01, freq_hz=5.0), 1.0, law=make_law(law, PAPER),
+                      delay=delay, initial_state=START, compensation=compensation)
+    mapped, stepped = (ControllerCore(make_law(law, PAPER), PAPER, delay, compensation=compensation)
+                       for _ in range(2))
+    stepped.predictor.use_coeff_maps = False
+    differences = []
+    for k in range(len(result.commands)):
+        answers = [core.step(int(result.stamps_ns[k]), *result.states[k]) for core in (mapped, stepped)]
+        assert answers[0] == tuple(result.commands[k])
+        differences.append(np.abs(np.subtract(mapped.predictor.last_prediction, stepped.predictor.last_prediction)))
+    assert (np.max(differences, axis=0) / np.ptp(result.states, axis=0)).max() < 1e-13
+    assert stepped.predictor.mapped_periods == 0
+    periods = len(result.commands) * delay.delay_periods
+    if law == 'skyhook_on_off':
+        assert mapped.predictor.mapped_periods == periods and len(mapped.predictor._coeff_maps) <= 8
+    else:
+        assert 0 < mapped.predictor.mapped_periods < periods
+
+
 def test_the_compensated_law_gives_the_commands_of_the_undelayed_law():
     """Acting command at t_j = the undelayed law on the true state at t_j (to rounding)."""
     tau = 0.02

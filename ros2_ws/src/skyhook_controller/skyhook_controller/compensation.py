@@ -53,6 +53,9 @@ prediction is linear in the state, the n queued forces and the road estimates; i
 then computed from matrices built once from rk4_period (one period's response to each
 state component, to a unit force, to a unit and a ramp road), which is the same map to
 rounding and costs a few microseconds whatever tau (`fast=False` forces step by step).
+With `semi_active` each period is linear once its held coefficient is known: it is
+stepped by that coefficient's one-period map (`coeff_map`, built once per value), and
+by rk4_period where a law's coefficients do not repeat.
 
 The predictor refuses `delay_applies_to: relative_velocity` (the paper's model: there
 the law already switches on the current state and only the relative velocity in the
@@ -232,11 +235,16 @@ class StatePredictor:
         delay_periods: n = tau / h (>= 1).
         config: the compensation configuration (road, damper_mode, substeps).
         initial_coeff: the coefficient of the controller's initial command (N s/m).
-        fast: use the precomputed linear map where it applies (force mode, queue full).
+        fast: use the precomputed linear maps where they apply: in force mode the n-period
+            map once the queue is full; in semi_active mode one period's map per held
+            coefficient (`coeff_map`).
     Attributes:
         road_m, road_velocity_mps: the current road estimates r_k, v_k.
         last_prediction: the last predicted state (x1, x1', x2, x2') at t_k + tau.
         fast_predictions, stepped_predictions: how many predictions took each path.
+        mapped_periods: semi_active: periods stepped by a coefficient's map.
+        use_coeff_maps: semi_active: step by the coefficients' maps (False: rk4_period
+            every period, the reference the maps are checked against).
     """
 
     def __init__(self, vehicle: QuarterCarParams, period_ns: int, delay_periods: int, config: CompensationConfig,
@@ -255,6 +263,8 @@ class StatePredictor:
         self.c_max = vehicle.c_max
         self._road_response: dict[float, tuple[float, float]] = {}
         self._fast = bool(fast) and self.force_mode
+        self._coeff_maps: dict[float, tuple] = {}
+        self.use_coeff_maps = bool(fast) and not self.force_mode
         if self.force_mode:
             self._build_force_maps()
         self.reset()
@@ -298,6 +308,21 @@ class StatePredictor:
         self._z = np.zeros(6 + n)           # the vector it multiplies; its last n: the queued forces
         self._out = np.zeros(4)
 
+    def coeff_map(self, coeff: float) -> tuple | None:
+        """One period's map with the coefficient held, 4 rows of 6: [x1, x1', x2, x2', height, velocity] -> state.
+
+        The period's road is height + velocity (t - t_j); the map is rk4_period's (linear
+        in the state and the road), columns built once per coefficient value and kept for
+        up to _COEFF_CACHE_SIZE values (an on-off law holds a few); None beyond them.
+        """
+        cached = self._coeff_maps.get(coeff)
+        if cached is None and len(self._coeff_maps) < _COEFF_CACHE_SIZE:
+            columns = [self._period(tuple(float(i == j) for i in range(4)), _no_road, 0.0, coeff) for j in range(4)]
+            columns += [self._period(_ZERO_STATE, _unit_road, 0.0, coeff),
+                        self._period(_ZERO_STATE, _ramp_road, 0.0, coeff)]
+            cached = self._coeff_maps[coeff] = tuple(tuple(row) for row in np.array(columns).T.tolist())
+        return cached
+
     def reset(self) -> None:
         """A new run: no previous state, road estimates 0."""
         self.road_m = 0.0
@@ -305,6 +330,7 @@ class StatePredictor:
         self.last_prediction = None
         self.fast_predictions = 0
         self.stepped_predictions = 0
+        self.mapped_periods = 0
         self._previous = None           # (stamp, state, held force, held coefficient) of the last period
         self._previous_q = None         # (q_(k-1), lambda_(k-1)) for the held road
         self._plant_coeff = self.c_min  # the semi-active plant's held coefficient (PlantCore starts at c_min)
@@ -330,10 +356,14 @@ class StatePredictor:
             self._previous_q = None
             return
         _, x_prev, force, coeff = previous
+        period_map = None if self.force_mode or not self.use_coeff_maps else self.coeff_map(coeff)
         if self.force_mode:
             row = self._phi_v1
             free_v1 = (row[0] * x_prev[0] + row[1] * x_prev[1] + row[2] * x_prev[2] + row[3] * x_prev[3]
                        + self._gamma_force_v1 * force)
+        elif period_map is not None:
+            row = period_map[1]
+            free_v1 = row[0] * x_prev[0] + row[1] * x_prev[1] + row[2] * x_prev[2] + row[3] * x_prev[3]
         else:
             free_v1 = self._period(x_prev, _no_road, force, coeff)[1]
         unit, lam = self.road_response(coeff)
@@ -399,7 +429,19 @@ class StatePredictor:
             else:
                 force, vr_cmd = current
             force, coeff = self.hold(force, vr_cmd, coeff)
-            x = rk4_period(self.vehicle, x, j * h, h, self.substeps, road, force, coeff)
+            period_map = self.coeff_map(coeff) if self.use_coeff_maps else None
+            if period_map is None:
+                x = rk4_period(self.vehicle, x, j * h, h, self.substeps, road, force, coeff)
+            else:
+                self.mapped_periods += 1
+                x1, v1, x2, v2 = x
+                height = r + v * j * h if self.held else r
+                velocity = v if self.held else 0.0
+                a, b, c, d = period_map
+                x = (a[0] * x1 + a[1] * v1 + a[2] * x2 + a[3] * v2 + a[4] * height + a[5] * velocity,
+                     b[0] * x1 + b[1] * v1 + b[2] * x2 + b[3] * v2 + b[4] * height + b[5] * velocity,
+                     c[0] * x1 + c[1] * v1 + c[2] * x2 + c[3] * v2 + c[4] * height + c[5] * velocity,
+                     d[0] * x1 + d[1] * v1 + d[2] * x2 + d[3] * v2 + d[4] * height + d[5] * velocity)
         return x
 
     def acted(self, stamp_ns: int, state, answer, entry) -> None:
