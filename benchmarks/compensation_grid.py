@@ -20,8 +20,11 @@ Then (`--limits`) the first loss of boundedness along tau of each variant: the d
 LIMIT_TAUS_S scanned up to the first at which a dwell from rest of either band grows
 beyond 1 m, then bisected LIMIT_BISECTIONS times between the last bounded and that one.
 
+The semi-active `coefficient` model (a valve acting on the current stroke) has its own
+rows: `--models coefficient`, the predictor there with the semi-active plant model.
+
 Run: source scripts/env.sh && python benchmarks/compensation_grid.py [--workers 2] [--json out.json] [--cost]
-     [--no-grid --limits]
+     [--no-grid --limits] [--models force paper coefficient]
 """
 
 from __future__ import annotations
@@ -54,16 +57,26 @@ VARIANTS = [
     ('phase lead g = 0.1', 'force', {'compensation': 'phase_lead', 'phase_lead_pole_ratio': 0.1}),
     ('none', 'paper', {}),
     ('phase lead g = 0.1', 'paper', {'compensation': 'phase_lead', 'phase_lead_pole_ratio': 0.1}),
+    ('none', 'coefficient', {}),
+    ('predictor, zero road', 'coefficient', {'compensation': 'predictor', 'compensation_road': 'zero',
+                                             'compensation_damper_mode': 'semi_active'}),
+    ('predictor, held road', 'coefficient', {'compensation': 'predictor', 'compensation_road': 'held',
+                                             'compensation_damper_mode': 'semi_active'}),
+    ('phase lead g = 0.1', 'coefficient', {'compensation': 'phase_lead', 'phase_lead_pole_ratio': 0.1}),
 ]
 MODELS = {'force': {'damper_mode': 'force', 'delay_applies_to': 'command'},
-          'paper': {'damper_mode': 'force', 'delay_applies_to': 'relative_velocity'}}
+          'paper': {'damper_mode': 'force', 'delay_applies_to': 'relative_velocity'},
+          'coefficient': {'damper_mode': 'semi_active', 'delay_applies_to': 'command'}}
+#: the models of a run without --models (the coefficient model's rows are a run of their own)
+DEFAULT_MODELS = ('force', 'paper')
 
 
-def configurations():
+def configurations(models=DEFAULT_MODELS):
     """(row key, node parameters) of every row of the table, references first."""
     rows = [(('passive (zeta_max)', '-', '-', 0.0), {'damper_mode': 'passive'}),
             (('skyhook, undelayed', '-', 'none', 0.0), {'damper_mode': 'force', 'tau_s': 0.0})]
-    for model, base in MODELS.items():
+    for model in models:
+        base = MODELS[model]
         for label, variant_model, values in VARIANTS:
             if variant_model != model:
                 continue
@@ -137,8 +150,8 @@ def _task(args):
     return index, kind, (iso_ride(params) if kind == 'iso' else harmonic_dwell(params, freq_hz))
 
 
-def run_grid(workers: int) -> list[dict]:
-    rows = configurations()
+def run_grid(workers: int, models=DEFAULT_MODELS) -> list[dict]:
+    rows = configurations(models)
     tasks = []
     for i, (_, params) in enumerate(rows):
         tasks.append((i, 'iso', params, None))
@@ -228,11 +241,11 @@ def stability_limit(variant) -> dict:
             'unbounded_freq_hz': where}
 
 
-def stability_limits(workers: int) -> list[dict]:
+def stability_limits(workers: int, models=DEFAULT_MODELS) -> list[dict]:
     from skyhook_analysis.numerics.discrete_loop import precompile
     precompile()
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        return list(pool.map(stability_limit, VARIANTS))
+        return list(pool.map(stability_limit, [v for v in VARIANTS if v[1] in models]))
 
 
 def step_costs(repeats: int, steps: int) -> list[tuple[str, float, list[float]]]:
@@ -288,6 +301,8 @@ def main() -> None:
     parser.add_argument('--no-grid', action='store_true', help='not the grid (only --cost and --limits)')
     parser.add_argument('--limits', action='store_true', help='the first loss of boundedness along tau of each '
                         'variant (dwells from rest in both bands)')
+    parser.add_argument('--models', nargs='+', choices=list(MODELS), default=list(DEFAULT_MODELS),
+                        help='delay models of the grid and the limits (default: force paper)')
     parser.add_argument('--repeats', type=int, default=5, help='interleaved rounds of the cost measurement')
     parser.add_argument('--steps', type=int, default=4000, help='states per round of the cost measurement')
     args = parser.parse_args()
@@ -295,7 +310,7 @@ def main() -> None:
           f'Python {platform.python_version()}')
     if not args.no_grid:
         t0 = time.perf_counter()
-        table = run_grid(args.workers)
+        table = run_grid(args.workers, args.models)
         print(markdown(table))
         print(f'(* = a dwell in the band not steady within {100 * STEADY_TOLERANCE:g} % between the last two '
               f'{WINDOW_S:g} s windows; grid computed in {time.perf_counter() - t0:.0f} s)')
@@ -305,7 +320,7 @@ def main() -> None:
     if args.limits:
         t0 = time.perf_counter()
         print('\n| model | compensation | every dwell bounded up to | a dwell unbounded from (Hz) |\n|---|---|---|---|')
-        for row in stability_limits(args.workers):
+        for row in stability_limits(args.workers, args.models):
             unbounded = (f"{1e3 * row['unbounded_from_s']:g} ms ({row['unbounded_freq_hz']:g})"
                          if row['unbounded_from_s'] is not None else f'beyond {1e3 * LIMIT_TAUS_S[-1]:g} ms')
             print(f"| {row['model']} | {row['compensation']} | {1e3 * row['bounded_up_to_s']:g} ms | {unbounded} |")

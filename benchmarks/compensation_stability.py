@@ -1,8 +1,9 @@
 """Delay compensation: the averaged stability limit along tau, with and without it.
 
-For each variant of compensation_grid.py (the on-off skyhook with the command delay
-model `force` without compensation, with the state predictor, road `zero` and `held`,
-and with the phase lead g = 0.1; the paper model without and with the lead) and each
+For each variant of compensation_grid.py that the averaging models (the on-off skyhook
+with the command delay model `force` without compensation, with the state predictor,
+road `zero` and `held`, and with the phase lead g = 0.1; the paper and `coefficient`
+models without and with the lead) and each
 frequency of its two bands (body mode, wheel hop; road amplitude 1 cm): the averaged
 steady state (numerics.averaging, which models the compensators in continuous time) is
 continued along TAUS_S from tau -> 0 up to the first delay at which it is unstable
@@ -30,6 +31,8 @@ from compensation_grid import BODY_FREQS_HZ, VARIANTS, WHEEL_FREQS_HZ
 from compensation_grid import TAUS_S as GRID_TAUS_S
 
 from skyhook_analysis.numerics.averaging import sweep_tau
+from skyhook_analysis.numerics.models import DamperLaw
+from skyhook_common.errors import ParameterError
 from skyhook_common.vehicle import QuarterCarParams
 from skyhook_controller.compensation import CompensationConfig
 
@@ -38,6 +41,20 @@ TAUS_S = tuple(np.round(np.concatenate([np.arange(0.0025, 0.1, 0.0025), np.arang
 BISECTIONS = 5
 AMPLITUDE_M = 0.01
 BANDS = {'body': BODY_FREQS_HZ, 'wheel hop': WHEEL_FREQS_HZ}
+
+
+def averaged_variants() -> list[tuple[str, str, CompensationConfig | None]]:
+    """(label, model, compensation) of the grid's variants the averaging models (not the
+    predictor with the coefficient model)."""
+    out = []
+    for label, model, values in VARIANTS:
+        compensation = CompensationConfig.from_parameters(values) if values else None
+        try:
+            DamperLaw(model, 0.01, compensation=compensation)
+        except ParameterError:
+            continue
+        out.append((label, model, compensation))
+    return out
 
 
 def _failure(result) -> np.ndarray:
@@ -69,8 +86,7 @@ def first_loss(params, model: str, compensation, freq_hz: float) -> tuple[float 
 def limits() -> list[dict]:
     params = QuarterCarParams()
     rows = []
-    for label, model, values in VARIANTS:
-        compensation = CompensationConfig.from_parameters(values) if values else None
+    for label, model, compensation in averaged_variants():
         row = {'model': model, 'compensation': label}
         for band, freqs in BANDS.items():
             losses = [(first_loss(params, model, compensation, f), f) for f in freqs]
@@ -85,8 +101,7 @@ def averaged_peaks() -> list[dict]:
     from skyhook_analysis.numerics.averaging import predict_transmissibility
     params = QuarterCarParams()
     rows = []
-    for label, model, values in VARIANTS:
-        compensation = CompensationConfig.from_parameters(values) if values else None
+    for label, model, compensation in averaged_variants():
         for tau in GRID_TAUS_S:
             row = {'model': model, 'compensation': label, 'tau_s': tau}
             for band, freqs in BANDS.items():
