@@ -14,7 +14,16 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 from skyhook_bringup.node_processes import NodeProcess, wait_all
-from skyhook_bringup.rig_plan import ANALYSIS, CONTROLLER, PLANT, RECORDER, ROAD, plan_rig, reader_counts
+from skyhook_bringup.rig_plan import (
+    ANALYSIS,
+    CONTROLLER,
+    PLANT,
+    RECORDER,
+    ROAD,
+    namespace_remappings,
+    plan_rig,
+    reader_counts,
+)
 from skyhook_common.topics import DAMPER_COMMAND
 
 SPECS = {spec.name: spec for spec in (ROAD, PLANT, CONTROLLER, RECORDER, ANALYSIS)}
@@ -38,12 +47,16 @@ class Rig:
             the commands) / the analysis node to the plan.
         only: run only these nodes of the plan (the test stands in for the others, or
             starts them itself); the readers are counted for these nodes.
+        namespace: run the rig in this node namespace (/clock remapped inside it), as the
+            launcher's --namespace does.
     """
 
     def __init__(self, logs: Path, overrides: Mapping[str, Mapping] = (),
                  readers: Iterable[str] = (), extra_readers: Mapping[str, int] = (), record: bool = False,
-                 with_analysis: bool = False, only: Iterable[str] | None = None):
+                 with_analysis: bool = False, only: Iterable[str] | None = None, namespace: str = ''):
         self.logs = Path(logs)
+        self.namespace = namespace
+        self.remappings = namespace_remappings(namespace)
         overrides = {node: dict(values) for node, values in dict(overrides).items()}
         extra = {topic: 1 for topic in readers} | dict(extra_readers)
         self.plan = plan_rig({}, overrides, record=record, with_analysis=with_analysis,
@@ -66,7 +79,7 @@ class Rig:
             if CONTROLLER.name in self.node_names:
                 recorder.setdefault('ready_topics', [DAMPER_COMMAND])
         self.logs.mkdir(parents=True, exist_ok=True)
-        self.params_file = self.plan.write(self.logs / 'params.yaml')
+        self.params_file = self.plan.write(self.logs / 'params.yaml', namespace)
         self.processes: dict[str, NodeProcess] = {}
 
     @property
@@ -86,7 +99,8 @@ class Rig:
                     self._wait_for_recorder()
                 spec = SPECS[name]
                 self.processes[name] = NodeProcess(spec.package, spec.executable, self.logs / f'{name}.log',
-                                                   params_files=[self.params_file], node_name=name)
+                                                   params_files=[self.params_file], node_name=name,
+                                                   remappings=self.remappings)
         return self
 
     def _wait_for_recorder(self, timeout_s: float = 60.0) -> None:

@@ -163,3 +163,20 @@ def test_live_view_starts_the_live_view_beside_the_rig_with_its_port(launch_file
         assert {'road_node', 'plant_node', 'controller_node', 'analysis_node'} < set(nodes)
     with pytest.raises(ValueError, match='live_view'):
         _run(launch_file, live_view='eighty')
+
+
+def test_a_namespace_moves_every_node_and_remaps_the_clock_inside_it(launch_file):
+    import yaml
+    nodes, _ = _run(launch_file)
+    assert all('namespace' not in node.kwargs and 'remappings' not in node.kwargs for node in nodes.values())
+    *declared, opaque = launch_file.generate_launch_description().args[0]
+    defaults = {a.args[0]: a.kwargs['default_value'] for a in declared}
+    context = types.SimpleNamespace(launch_configurations={**defaults, 'namespace': 'rig2', 'record': 'true'})
+    actions = opaque.kwargs['function'](context)   # (_run would read the file back by bare node names)
+    nodes = {a.kwargs['executable']: a for a in actions if 'executable' in a.kwargs}
+    assert set(nodes) == {'recorder_node', 'road_node', 'plant_node', 'controller_node', 'analysis_node'}
+    for node in nodes.values():
+        assert node.kwargs['namespace'] == '/rig2'
+        assert node.kwargs['remappings'] == [('/clock', '/rig2/clock')]
+    document = yaml.safe_load(Path(nodes['plant_node'].kwargs['parameters'][0]).read_text())
+    assert set(document) == {'/rig2/recorder', '/rig2/controller', '/rig2/analysis', '/rig2/road', '/rig2/plant'}

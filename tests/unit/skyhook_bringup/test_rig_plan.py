@@ -159,3 +159,35 @@ def test_the_launchers_live_view_option_and_its_parameters():
     assert _live_view_parameters(plan_rig(params).params, 8765) == {'port': 8765, 'use_sim_time': True}
     with pytest.raises(LaunchError, match='decimate_per_stepp'):
         _live_view_parameters(plan_rig(params, {'live_view': {'decimate_per_stepp': 5}}).params, 8765)
+
+
+def test_a_namespaced_rigs_file_has_sections_by_full_node_names_and_its_nodes_remap_the_clock(tmp_path):
+    from skyhook_bringup.rig_plan import namespace_remappings
+    plan = plan_rig({}, {'road': {'profile': 'harmonic', 'harmonic.duration_s': 1.0}})
+    document = yaml.safe_load(plan.write(tmp_path / 'p.yaml', 'rig1/').read_text())
+    assert set(document) == {'/rig1/controller', '/rig1/analysis', '/rig1/recorder', '/rig1/road', '/rig1/plant'}
+    assert set(yaml.safe_load(plan.write(tmp_path / 'root.yaml').read_text())) == \
+        {'controller', 'analysis', 'recorder', 'road', 'plant'}
+    assert namespace_remappings('/rig1') == {'__ns': '/rig1', '/clock': '/rig1/clock'}
+    assert namespace_remappings('') == namespace_remappings('/') == {}
+
+
+def test_the_launchers_namespace_is_a_ros_namespace():
+    from skyhook_bringup.launcher import parse_args
+    assert parse_args([]).namespace == ''
+    assert parse_args(['--namespace', 'rig1']).namespace == '/rig1'
+    assert parse_args(['--namespace', '/lab/rig_2/']).namespace == '/lab/rig_2'
+    for bad in ('/rig 1', '/1rig', '/rig-1'):
+        with pytest.raises(SystemExit):
+            parse_args(['--namespace', bad])
+
+
+def test_a_file_with_sections_by_full_node_names_loads_as_its_nodes(tmp_path):
+    plan = plan_rig({}, {'road': {'profile': 'harmonic', 'harmonic.duration_s': 1.0}, 'controller': {'tau_s': 0.02}})
+    again = load_parameters(plan.write(tmp_path / 'rig1.yaml', '/rig1'))   # the launcher's file of a rig in /rig1
+    assert again['controller']['tau_s'] == 0.02 and again['road']['profile'] == 'harmonic'
+    (tmp_path / 'any.yaml').write_text('/**/plant:\n  ros__parameters:\n    passive_zeta: 0.3\n')
+    assert load_parameters(tmp_path / 'any.yaml')['plant'] == {'passive_zeta': 0.3}
+    (tmp_path / 'two.yaml').write_text('/rig1/plant:\n  ros__parameters: {}\n/rig2/plant:\n  ros__parameters: {}\n')
+    with pytest.raises(LaunchError, match="both name node 'plant'"):
+        load_parameters(tmp_path / 'two.yaml')

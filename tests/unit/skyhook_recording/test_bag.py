@@ -284,3 +284,47 @@ def test_message_type_of_a_workspace_package_from_its_msg_files(tmp_path, monkey
         writer.add_topic('/sample', sample)
     with BagReader(tmp_path / 'custom') as reader:
         assert reader.topics['/sample'].msgtype == 'rigtest_msgs/msg/Sample'
+
+
+def write_namespaced_bag(path, namespaces, steps=20):
+    """A bag with a clock and states under each namespace (e.g. ['/rig1'], or two rigs)."""
+    with BagWriter(path) as writer:
+        ids = {ns: (writer.add_topic(f'{ns}/clock', CLOCK), writer.add_topic(f'{ns}/plant/state', JOINT_STATE))
+               for ns in namespaces}
+        for k in range(steps):
+            t = k * 1_000_000
+            for n, (clock, state) in enumerate(ids.values()):
+                writer.write(clock, t, clock_cdr(t), sequence=k + 1)
+                writer.write(state, t, joint_state_cdr(k + n), sequence=k + 1)
+    return path
+
+
+def test_a_namespaced_rigs_bag_reads_by_rig_names(tmp_path):
+    bag = write_namespaced_bag(tmp_path / 'rig1', ['/rig1'])
+    with BagReader(bag) as reader:
+        assert reader.rig_namespace == '/rig1'
+        assert set(reader.topics) == {'/clock', '/plant/state'}
+        assert reader.topics['/plant/state'].message_count == 20
+        messages = list(reader.messages(['/plant/state', '/clock']))
+        assert {m.topic for m in messages} == {'/clock', '/plant/state'} and len(messages) == 40
+        state = next(m for m in messages if m.topic == '/plant/state')
+        assert list(reader.decode(state).name) == ['wheel', 'body']
+    with BagReader(bag, rig_names=False) as stored:
+        assert set(stored.topics) == {'/rig1/clock', '/rig1/plant/state'}
+    with BagReader(write_bag(tmp_path / 'root', steps=5)) as reader:   # today's bags: as stored
+        assert reader.rig_namespace == '' and set(reader.topics) == {'/clock', '/plant/state'}
+
+
+def test_a_bag_of_two_rigs_reads_one_rig_by_its_namespace(tmp_path):
+    bag = write_namespaced_bag(tmp_path / 'two', ['/rig1', '/rig2'])
+    with BagReader(bag) as reader:   # no choice made: the stored names, and a hint where a rig name is asked for
+        assert reader.rig_namespace is None and '/rig2/plant/state' in reader.topics
+        with pytest.raises(BagError, match='several namespaces'):
+            list(reader.messages(['/plant/state']))
+    with BagReader(bag, namespace='rig2') as reader:
+        assert reader.rig_namespace == '/rig2'
+        assert {'/clock', '/plant/state', '/rig1/plant/state'} <= set(reader.topics)
+        first = next(reader.messages(['/plant/state']))
+        assert first.topic == '/plant/state' and reader.decode(first).position[0] == pytest.approx(1e-3)
+    with pytest.raises(BagError, match='no rig in namespace /rig3'):
+        BagReader(bag, namespace='/rig3').open()

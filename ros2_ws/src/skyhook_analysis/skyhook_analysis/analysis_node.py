@@ -99,24 +99,33 @@ class AnalysisNode(Node):
         self._watch = PeerWatch(p['plant_gone_timeout_s'], p['plant_silent_timeout_s'])
         self._progress = ProgressReporter(self)     # for the plant's back-pressure
 
-        self._state_sub = self.create_subscription(JointState, topics.PLANT_STATE, ignore, rig_qos(), raw=True)
-        self._road_sub = self.create_subscription(JointState, topics.ROAD_PROFILE, ignore, rig_qos(), raw=True)
-        self._signals_sub = self.create_subscription(JointState, topics.PLANT_SIGNALS, ignore, rig_qos(), raw=True)
-        self._command_sub = self.create_subscription(JointState, topics.DAMPER_COMMAND, ignore, rig_qos(), raw=True)
+        rel = topics.relative     # every rig topic relative to the node's namespace (docs/design.md)
+        self._state_sub = self.create_subscription(JointState, rel(topics.PLANT_STATE), ignore, rig_qos(), raw=True)
+        self._road_sub = self.create_subscription(JointState, rel(topics.ROAD_PROFILE), ignore, rig_qos(), raw=True)
+        self._signals_sub = self.create_subscription(JointState, rel(topics.PLANT_SIGNALS), ignore, rig_qos(), raw=True)
+        self._command_sub = self.create_subscription(JointState, rel(topics.DAMPER_COMMAND),
+                                                     ignore, rig_qos(), raw=True)
         # Published latched (late joiners get it); read volatile, so a replay's publisher matches too.
-        self._config_pub = self.create_publisher(String, topics.RIG_CONFIGURATION, QoSProfile(
+        self._config_pub = self.create_publisher(String, rel(topics.RIG_CONFIGURATION), QoSProfile(
             depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
-        self._config_sub = self.create_subscription(String, topics.RIG_CONFIGURATION, ignore, rig_qos(10))
+        self._config_sub = self.create_subscription(String, rel(topics.RIG_CONFIGURATION), ignore, rig_qos(10))
         # The other nodes' status: the report says when the run was not the configured loop
         # (the plant's fail-safe damper, rejected commands).
-        self._diagnostics_sub = self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, ignore, rig_qos(100))
+        self._diagnostics_sub = self.create_subscription(DiagnosticArray, rel(topics.DIAGNOSTICS), ignore, rig_qos(100))
         self.node_status: dict[str, dict] = {}
-        self._dwell_pub = self.create_publisher(JointState, topics.ANALYSIS_TRANSMISSIBILITY, rig_qos(1000))
-        self._ride_pub = self.create_publisher(JointState, topics.ANALYSIS_RIDE, rig_qos(1000))
-        self._verdict_pub = self.create_publisher(TimeReference, topics.DWELL_VERDICT, rig_qos(1000))
+        self._dwell_pub = self.create_publisher(JointState, rel(topics.ANALYSIS_TRANSMISSIBILITY), rig_qos(1000))
+        self._ride_pub = self.create_publisher(JointState, rel(topics.ANALYSIS_RIDE), rig_qos(1000))
+        self._verdict_pub = self.create_publisher(TimeReference, rel(topics.DWELL_VERDICT), rig_qos(1000))
         self._verdict_sent = (None, None)     # (judged-to ns, measured-at ns) last published
         self.measured_at_ns: list[int] = []    # each dwell's verdict, in order: the road's dwell ends
         self._diagnostics = DiagnosticsPublisher(self, 'skyhook_analysis: analysis')
+        # the names as resolved (namespace, remaps), for the log lines
+        self._resolved_names = {topics.ROAD_PROFILE: self._road_sub.topic_name,
+                                topics.PLANT_STATE: self._state_sub.topic_name,
+                                topics.PLANT_SIGNALS: self._signals_sub.topic_name,
+                                topics.DAMPER_COMMAND: self._command_sub.topic_name,
+                                topics.RIG_CONFIGURATION: self._config_sub.topic_name,
+                                topics.DIAGNOSTICS: self._diagnostics_sub.topic_name}
         self._service_responder = ServiceResponder(self)
         self._reader = DirectReader(self, [self._state_sub, self._road_sub, self._signals_sub, self._command_sub,
                                            self._config_sub, self._diagnostics_sub])
@@ -275,7 +284,8 @@ class AnalysisNode(Node):
 
     def _reject(self, topic: str, reason: str, stamp_ns: int, detail: str = '') -> None:
         if self._rejects.reject(topic, reason, time.monotonic()):
-            self.get_logger().warning(f'rejected a {topic} message ({reason}{": " + detail if detail else ""}, '
+            resolved = self._resolved_names.get(topic, topic)
+            self.get_logger().warning(f'rejected a {resolved} message ({reason}{": " + detail if detail else ""}, '
                                    f'stamp {stamp_ns} ns); {self._rejects.total} rejected so far')
 
     def _parse(self, topic: str, raw: bytes) -> list:

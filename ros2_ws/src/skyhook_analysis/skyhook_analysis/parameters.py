@@ -30,7 +30,8 @@ SETTINGS = {
 
 ANALYSIS = ParameterSpec('analysis', [
     *dataclass_parameters(AnalysisSettings, SETTINGS),
-    Parameter('plant_node', 'plant', 'node whose parameters describe the plant'),
+    Parameter('plant_node', 'plant', "node whose parameters describe the plant (a relative name: in the analysis' "
+              'namespace, /rig1/plant for an analysis in /rig1; an absolute one as given)'),
     Parameter('controller_node', 'controller', 'node whose parameters describe the controller'),
     Parameter('road_node', 'road', 'node whose parameters describe the road (optional)'),
     Parameter('configuration_source', 'auto', "where the rig's parameters come from: auto (the nodes, else "

@@ -49,7 +49,8 @@ class ParameterFetcher:
 
     Args:
         node: the caller's node (its context and name are used for the helper node).
-        node_names: remote node names (e.g. 'plant', '/rig/controller').
+        node_names: remote node names: relative ones ('plant') in the caller's namespace
+            (a rig in /rig1 asks /rig1/plant), absolute ones ('/rig/controller') as given.
     """
 
     def __init__(self, node, node_names):
@@ -58,8 +59,9 @@ class ParameterFetcher:
                             start_parameter_services=False, use_global_arguments=False)
         self._executor = SingleThreadedExecutor(context=node.context)
         self._executor.add_node(self._helper)
-        self._remotes = {name: _Remote(self._helper, name) for name in node_names}
-        self._announced = {_qualified(name): {} for name in node_names}
+        self._namespace = node.get_namespace().rstrip('/')
+        self._remotes = {name: _Remote(self._helper, self._qualified(name)) for name in node_names}
+        self._announced = {self._qualified(name): {} for name in node_names}
         self._events = self._helper.create_subscription(ParameterEvent, '/parameter_events', self._on_event,
                                                         qos_profile_parameter_events)
 
@@ -84,13 +86,13 @@ class ParameterFetcher:
     def announced(self, name: str) -> dict:
         """What that node announced on /parameter_events since the fetcher started (complete
         only for a node that started afterwards and has finished its start-up)."""
-        return dict(self._announced[_qualified(name)])
+        return dict(self._announced[self._qualified(name)])
 
     def close(self) -> None:
         self._executor.remove_node(self._helper)
         self._executor.shutdown(timeout_sec=0.5)
         self._helper.destroy_node()
 
-
-def _qualified(name: str) -> str:
-    return name if name.startswith('/') else '/' + name
+    def _qualified(self, name: str) -> str:
+        """The fully qualified name of node `name` (relative: in the caller's namespace)."""
+        return name if name.startswith('/') else f'{self._namespace}/{name}'

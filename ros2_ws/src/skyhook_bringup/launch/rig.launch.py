@@ -7,6 +7,7 @@ Starts the same nodes from the same parameter file as the project's launcher
     ros2 launch skyhook_bringup rig.launch.py delay_model:=passive profile:=harmonic freq_hz:=1.3
     ros2 launch skyhook_bringup rig.launch.py freqs_hz:="[1.0, 1.3, 5.0]" record:=true bag:=/tmp/run1
     ros2 launch skyhook_bringup rig.launch.py live_view:=true     # Foxglove app: ws://localhost:8765
+    ros2 launch skyhook_bringup rig.launch.py namespace:=/rig2 tau_s:=0.02   # a second rig in the same domain
 The analysis node writes its report into report_dir when the plant has finished; then
 the launch shuts down (the recorder, if any, finalizes its bag).
 """
@@ -38,6 +39,7 @@ from skyhook_bringup.rig_plan import (
     realtime_overrides,
 )
 from skyhook_common.delay_models import MODEL_NAMES, model_settings
+from skyhook_common.topics import CLOCK, in_namespace, normalize_namespace
 
 ARGUMENTS = [
     ('config', os.path.join(get_package_share_directory('skyhook_bringup'), 'config', 'paper.yaml'),
@@ -60,6 +62,8 @@ ARGUMENTS = [
     ('report_dir', 'skyhook_rig_report', 'where the analysis node writes report.md, CSV, PNG ("" = no report)'),
     ('rt_priority', '0', 'SCHED_FIFO priority of the loop nodes (road, plant, controller; 0 = normal scheduling)'),
     ('rt_cpus', '', 'CPUs to pin the loop nodes to, e.g. "1" ("" = no pinning)'),
+    ('namespace', '', 'node namespace of the whole rig, e.g. /rig1: its topics under it, /clock remapped to '
+                      'NAMESPACE/clock ("" = the root namespace)'),
     ('rt_threads', 'loop', 'with rt_priority: loop (each loop thread) | process (all threads of the loop nodes)'),
 ]
 
@@ -131,17 +135,20 @@ def _nodes(context):
     if float(arg['duration_s']) > 0:
         plan.params['plant']['duration_s'] = float(arg['duration_s'])
     merged_dir = Path(tempfile.mkdtemp(prefix='skyhook_rig_'))
-    merged = plan.write(merged_dir / 'params.yaml')
+    namespace = normalize_namespace(arg['namespace'])
+    merged = plan.write(merged_dir / 'params.yaml', namespace)
+    # every node in the rig's namespace, /clock inside it (launch_ros applies `namespace` to the node only)
+    placed = {'namespace': namespace, 'remappings': [(CLOCK, in_namespace(CLOCK, namespace))]} if namespace else {}
     # The nodes read the file at start-up; it goes with the launch.
     nodes = [RegisterEventHandler(OnShutdown(on_shutdown=lambda event, context: shutil.rmtree(merged_dir, True)))]
     nodes += [LogInfo(msg=f'note: {note}') for note in plan.notes]
     if record:
         nodes.append(Node(package=RECORDER.package, executable=RECORDER.executable, name=RECORDER.name,
                           output='screen', parameters=[merged], additional_env=observer_env,
-                          **OBSERVER_STOP_TIMEOUTS['recorder']))
+                          **OBSERVER_STOP_TIMEOUTS['recorder'], **placed))
     analysis = Node(package=ANALYSIS.package, executable=ANALYSIS.executable, name=ANALYSIS.name,
                     output='screen', parameters=[merged], additional_env=observer_env,
-                    **OBSERVER_STOP_TIMEOUTS['analysis'])
+                    **OBSERVER_STOP_TIMEOUTS['analysis'], **placed)
     # The analysis finishes (report written) once the plant has gone: then stop the rest,
     # so the recorder finalizes its bag.
     nodes += [
@@ -149,19 +156,19 @@ def _nodes(context):
         RegisterEventHandler(OnProcessExit(target_action=analysis, on_exit=[
             EmitEvent(event=Shutdown(reason='the analysis has finished'))])),
         *_watched(Node(package=ROAD.package, executable=ROAD.executable, name=ROAD.name, output='screen',
-                       parameters=[merged]), ROAD.name),
+                       parameters=[merged], **placed), ROAD.name),
         *_watched(Node(package=PLANT.package, executable=PLANT.executable, name=PLANT.name, output='screen',
-                       parameters=[merged]), PLANT.name),
+                       parameters=[merged], **placed), PLANT.name),
     ]
     live_view = _live_view_port(arg['live_view'])
     if live_view is not None:
         # Beside the rig: it joins once the run has started and is stopped with the launch.
         nodes.append(Node(package=LIVE_VIEW.package, executable=LIVE_VIEW.executable, name=LIVE_VIEW.name,
                           output='screen', parameters=[merged, {'port': live_view, 'use_sim_time': True}],
-                          additional_env=observer_env))
+                          additional_env=observer_env, **placed))
     if plan.with_controller:
         nodes += _watched(Node(package=CONTROLLER.package, executable=CONTROLLER.executable, name=CONTROLLER.name,
-                               output='screen', parameters=[merged]), CONTROLLER.name)
+                               output='screen', parameters=[merged], **placed), CONTROLLER.name)
     return nodes
 
 

@@ -40,12 +40,14 @@ from skyhook_bringup.rig_plan import (
     delay_model_overrides,
     ends_when_measured,
     load_parameters,
+    namespace_remappings,
     plan_rig,
     realtime_overrides,
 )
 from skyhook_common.delay_models import MODEL_NAMES
 from skyhook_common.realtime import AUTO_PRIORITY, RT_THREADS, fifo_permitted
 from skyhook_common.topics import PLANT_STATE as PLANT_STATE_TOPIC
+from skyhook_common.topics import normalize_namespace
 from skyhook_controller.compensation import COMPENSATIONS
 
 READY_TIMEOUT_S = 60.0
@@ -126,7 +128,7 @@ class Progress:
 class ClockWatch:
     """In-process reader of the newest /clock (best effort, depth 1), for the progress bar."""
 
-    def __init__(self):
+    def __init__(self, namespace: str = ''):
         import rclpy
         from rclpy.node import Node
         from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -134,13 +136,13 @@ class ClockWatch:
 
         from skyhook_common.ros import DirectReader, ignore
         from skyhook_common.stamps import stamp_to_ns
-        from skyhook_common.topics import CLOCK
+        from skyhook_common.topics import CLOCK, in_namespace
         self._rclpy = rclpy
         self._stamp_to_ns = stamp_to_ns
         self._context = rclpy.Context()
         rclpy.init(context=self._context)
         self.node = Node('_rig_launcher', context=self._context)
-        self._sub = self.node.create_subscription(Clock, CLOCK, ignore,
+        self._sub = self.node.create_subscription(Clock, in_namespace(CLOCK, namespace), ignore,
                                                   QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
         self._reader = DirectReader(self.node, [self._sub])
         self._sim_ns = 0
@@ -197,6 +199,9 @@ def parse_args(argv):
     parser.add_argument('--rt-threads', choices=RT_THREADS, default='loop',
                         help='with --rt-priority: loop: each loop node\'s loop thread; process: all its threads, '
                              'the middleware\'s included')
+    parser.add_argument('--namespace', type=_namespace, default='', metavar='NS',
+                        help='run the rig in node namespace NS (e.g. /rig1): its topics under NS, /clock remapped '
+                             'to NS/clock, so several rigs share a domain (docs/nodes/README.md)')
     parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE:NAME=VALUE',
                         help='override one parameter, e.g. -p plant:passive_zeta=0.3 (repeatable)')
     _add_link_arguments(parser)
@@ -245,6 +250,13 @@ def _port(text: str) -> int:
     if not 0 <= port <= 65535:
         raise argparse.ArgumentTypeError(f'must be a TCP port 0-65535 (0: a free one), got {text!r}')
     return port
+
+
+def _namespace(text: str) -> str:
+    namespace = normalize_namespace(text)
+    if namespace and not all(part.isidentifier() and part.isascii() for part in namespace[1:].split('/')):
+        raise argparse.ArgumentTypeError(f'must be a ROS namespace such as /rig1, got {text!r}')
+    return namespace
 
 
 def _rt_priority(text: str):
@@ -333,16 +345,18 @@ def run(args, stops: StopRequests) -> int:
     params['analysis'].setdefault('use_sim_time', True)
     if link_options is not None:
         params['analysis']['link'] = json.dumps(link_options.describe(), sort_keys=True)
-    run_params = plan.write(out / 'params.yaml')
+    run_params = plan.write(out / 'params.yaml', args.namespace)
+    remappings = namespace_remappings(args.namespace)
     link = _open_link(link_options, out) if link_options is not None else None
     for note in plan.notes:
         print(f'note: {note}', file=sys.stderr)
     measured = ' at most, its dwells ending when measured' if ends_when_measured(params[ROAD.name]) else ''
     print(f'skyhook rig: {config} -> {out}  (ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]}, '
+          f'{"namespace " + args.namespace + ", " if args.namespace else ""}'
           f'{duration_s:.1f} s of road{measured})', file=sys.stderr)
     launched_at = time.time()
     try:
-        clock = ClockWatch()
+        clock = ClockWatch(args.namespace)
     except BaseException:
         _close_link(link, None)
         raise
@@ -357,7 +371,8 @@ def run(args, stops: StopRequests) -> int:
     live_view_lost = False
     try:
         if args.live_view is not None:
-            live_view = _start_live_view(live_view_params, out, OBSERVER_TRANSPORT_ENV[args.observer_transport])
+            live_view = _start_live_view(live_view_params, out, OBSERVER_TRANSPORT_ENV[args.observer_transport],
+                                         remappings)
         for spec in specs:
             if spec is ROAD and record:
                 _wait_for_file(ready_file, processes, stops)
@@ -368,7 +383,7 @@ def run(args, stops: StopRequests) -> int:
             if link is not None and spec is CONTROLLER:
                 env, prefix = {**env, **ECU_ENV}, link.exec_prefix(network_link.ECU_ROLE)
             processes.append(NodeProcess(spec.package, spec.executable, out / 'logs' / f'{spec.name}.log',
-                                         params_files=[run_params], node_name=spec.name,
+                                         params_files=[run_params], node_name=spec.name, remappings=remappings,
                                          env={**os.environ, **env} if env else None, prefix=prefix))
         progress = Progress(duration_s, at_most=ends_when_measured(params[ROAD.name]))
         deadline = time.monotonic() + args.timeout_s
@@ -379,7 +394,8 @@ def run(args, stops: StopRequests) -> int:
             if time.monotonic() > deadline:
                 raise LaunchError(f'rig still running after --timeout-s {args.timeout_s} s')
             if restarts_left and CONTROLLER in specs:
-                restarts_left -= _respawn_controller(processes, specs, out, run_params, restarts_left, link)
+                restarts_left -= _respawn_controller(processes, specs, out, run_params, restarts_left, link,
+                                                     remappings)
             recorder_lost = _check_processes(processes, recorder_lost)
             live_view_lost = _check_live_view(live_view, live_view_lost)
             if partition is not None:
@@ -449,10 +465,10 @@ def _live_view_parameters(params: dict, port: int) -> dict:
     return {**declared_only(LIVE_VIEW.name, values), 'port': port, 'use_sim_time': True}
 
 
-def _start_live_view(values: dict, out: Path, env: dict) -> NodeProcess:
+def _start_live_view(values: dict, out: Path, env: dict, remappings: dict) -> NodeProcess:
     """The live view node; it joins the rig once the run has started, so it may start first."""
     return NodeProcess(LIVE_VIEW.package, LIVE_VIEW.executable, out / 'logs' / f'{LIVE_VIEW.name}.log', values,
-                       node_name=LIVE_VIEW.name, env={**os.environ, **env} if env else None)
+                       node_name=LIVE_VIEW.name, remappings=remappings, env={**os.environ, **env} if env else None)
 
 
 def _check_live_view(proc, lost: bool) -> bool:
@@ -472,7 +488,8 @@ def _check_live_view(proc, lost: bool) -> bool:
     return True
 
 
-def _respawn_controller(processes, specs, out: Path, run_params: Path, restarts_left: int, link=None) -> int:
+def _respawn_controller(processes, specs, out: Path, run_params: Path, restarts_left: int, link=None,
+                        remappings: dict | None = None) -> int:
     """Start the controller again if it died (--controller-restarts); 1 if it was restarted."""
     index = specs.index(CONTROLLER)
     dead = processes[index]
@@ -482,7 +499,7 @@ def _respawn_controller(processes, specs, out: Path, run_params: Path, restarts_
     print(f'\nwarning: the controller exited with code {dead.returncode} (see {dead.log_path}); restarting it '
           f'({restarts_left - 1} restart(s) left), the plant on its fail-safe damper meanwhile', file=sys.stderr)
     processes[index] = NodeProcess(CONTROLLER.package, CONTROLLER.executable, out / 'logs' / f'controller-{number}.log',
-                                   params_files=[run_params], node_name=CONTROLLER.name,
+                                   params_files=[run_params], node_name=CONTROLLER.name, remappings=remappings,
                                    **({'env': {**os.environ, **ECU_ENV}, 'prefix': link.exec_prefix('ecu')}
                                       if link is not None else {}))
     return 1

@@ -133,7 +133,13 @@ def load_parameters(path: Path) -> dict:
     for node, section in document.items():
         if not isinstance(section, dict) or 'ros__parameters' not in section:
             raise LaunchError(f"{path}: section '{node}' has no ros__parameters")
-        flat[node.lstrip('/')] = _flatten(section['ros__parameters'])
+        # a node's section by its full name (/rig1/plant, as written for a namespaced rig, or
+        # /**/plant, any namespace) is its section: the namespace comes from the launch
+        name = node.strip('/') if node.strip('/') == '**' else node.strip('/').rpartition('/')[2]
+        if name in flat:
+            raise LaunchError(f"{path}: sections '{node}' and another one both name node '{name}' "
+                              '(one rig per file; its namespace is set at launch)')
+        flat[name] = _flatten(section['ros__parameters'])
     for node, values in flat.items():
         problem = _unknown_in_section(node, values)
         if problem:
@@ -167,12 +173,22 @@ def _flatten(mapping: dict, prefix: str = '') -> dict:
     return out
 
 
-def write_parameters(path: Path, params: dict) -> Path:
+def namespace_remappings(namespace: str) -> dict:
+    """The remappings that put a node into the rig of `namespace` ({} for the root): the node
+    namespace, and /clock inside it (the convention keeps /clock absolute; two rigs in one
+    domain must not share it)."""
+    namespace = topics.normalize_namespace(namespace)
+    return {'__ns': namespace, topics.CLOCK: topics.in_namespace(topics.CLOCK, namespace)} if namespace else {}
+
+
+def write_parameters(path: Path, params: dict, namespace: str = '') -> Path:
     """Write {node: {dotted name: value}} as a ROS parameter file (nested sections).
 
     The rig gets one file with every override merged in: a `-p` on the command line
-    would lose against a node's own section in a file.
+    would lose against a node's own section in a file. A rig in a namespace gets sections
+    by the nodes' full names (/rig1/plant): a bare `plant` section matches /plant only.
     """
+    namespace = topics.normalize_namespace(namespace)
     document = {}
     for node, values in params.items():
         if node == '**':
@@ -184,7 +200,7 @@ def write_parameters(path: Path, params: dict) -> Path:
             for parent in parents:
                 target = target.setdefault(parent, {})
             target[leaf] = list(value) if isinstance(value, tuple) else value
-        document[node] = {'ros__parameters': section}
+        document[f'{namespace}/{node}' if namespace else node] = {'ros__parameters': section}
     path.write_text(yaml.safe_dump(document, sort_keys=False), encoding='utf-8')
     return path
 
@@ -230,13 +246,14 @@ class RigPlan:
     with_controller: bool
     notes: list[str] = field(default_factory=list)   # what the plan changed in the configuration, and why
 
-    def write(self, path: Path) -> Path:
-        """The plan's parameter file: one section per node of the plan, the names it declares.
+    def write(self, path: Path, namespace: str = '') -> Path:
+        """The plan's parameter file: one section per node of the plan, the names it declares
+        (sections by full names for a rig in `namespace`).
 
         `/**` names meant for other nodes are left out, so the file holds what each node ran with.
         """
         return write_parameters(path, {spec.name: declared_only(spec.name, self.params[spec.name])
-                                       for spec in self.nodes})
+                                       for spec in self.nodes}, namespace)
 
 
 def declared_only(node: str, values: dict) -> dict:

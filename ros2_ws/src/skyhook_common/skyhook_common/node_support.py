@@ -23,7 +23,7 @@ from skyhook_common.parameter_names import check_given_parameters, own_parameter
 from skyhook_common.realtime import RealtimeOutcome, RealtimeRequest, apply_realtime, rt_throttling
 from skyhook_common.ros import given_parameters
 from skyhook_common.stamps import set_stamp
-from skyhook_common.topics import DIAGNOSTICS, OBSERVER_PROGRESS
+from skyhook_common.topics import DIAGNOSTICS, OBSERVER_PROGRESS, relative
 
 #: the command line rclpy was initialized with (init_ros), whose ROS arguments gave the parameters
 _ros_argv: list[str] | None = None
@@ -130,7 +130,7 @@ class ProgressReporter:
     """
 
     def __init__(self, node, period_s: float = 0.02):
-        self._pub = node.create_publisher(TimeReference, OBSERVER_PROGRESS, 10)
+        self._pub = node.create_publisher(TimeReference, relative(OBSERVER_PROGRESS), 10)
         self._msg = TimeReference(source=node.get_name())
         self._period_s = period_s
         self._sent_ns = None
@@ -262,7 +262,7 @@ class DiagnosticsPublisher:
     """Publishes one DiagnosticStatus on /diagnostics at most every `interval_s` (wall)."""
 
     def __init__(self, node, status_name: str, interval_s: float = 1.0):
-        self._pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS, 10)
+        self._pub = node.create_publisher(DiagnosticArray, relative(DIAGNOSTICS), 10)
         self._node = node
         self._name = status_name
         self._interval_s = interval_s

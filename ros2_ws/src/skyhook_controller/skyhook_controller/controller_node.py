@@ -102,8 +102,9 @@ class ControllerNode(Node):
         if self.delay.rounding_warning:
             self.get_logger().warning(self.delay.rounding_warning)
 
-        self.state_sub = self.create_subscription(JointState, topics.PLANT_STATE, ignore, rig_qos(), raw=True)
-        self.command_pub = self.create_publisher(JointState, topics.DAMPER_COMMAND, rig_qos())
+        self.state_sub = self.create_subscription(JointState, topics.relative(topics.PLANT_STATE), ignore, rig_qos(),
+                                                  raw=True)
+        self.command_pub = self.create_publisher(JointState, topics.relative(topics.DAMPER_COMMAND), rig_qos())
         self.diagnostics_pub = DiagnosticsPublisher(self, 'skyhook_controller: controller', diagnostics_period_s)
         self.service_responder = ServiceResponder(self)
         self.parameter_announcer = ParameterAnnouncer(self)

@@ -34,7 +34,15 @@ from skyhook_common.realtime import RealtimeOutcome, RealtimeRequest
 from skyhook_common.ros import DirectReader, ServiceResponder, decode_joint_state, ignore, rig_qos, topic_wire
 from skyhook_common.sequence import OUT_OF_SEQUENCE, GridSequence
 from skyhook_common.stamps import set_stamp, stamp_to_ns
-from skyhook_common.topics import CLOCK, DAMPER_COMMAND, OBSERVER_PROGRESS, PLANT_SIGNALS, PLANT_STATE, ROAD_PROFILE
+from skyhook_common.topics import (
+    CLOCK,
+    DAMPER_COMMAND,
+    OBSERVER_PROGRESS,
+    PLANT_SIGNALS,
+    PLANT_STATE,
+    ROAD_PROFILE,
+    relative,
+)
 from skyhook_common.vehicle import vehicle_from
 from skyhook_common.wire import ClockWire
 from skyhook_plant.parameters import PLANT as PARAMETERS
@@ -84,14 +92,14 @@ class PlantNode(Node):
         qos = rig_qos()
         history = rig_qos(p['history_depth'])
         self._clock_pub = self.create_publisher(Clock, CLOCK, history)
-        self._state_pub = self.create_publisher(JointState, PLANT_STATE, history)
-        self._signals_pub = self.create_publisher(JointState, PLANT_SIGNALS, history)
+        self._state_pub = self.create_publisher(JointState, relative(PLANT_STATE), history)
+        self._signals_pub = self.create_publisher(JointState, relative(PLANT_SIGNALS), history)
         # at most half the history behind, less the 256 steps between two looks at the observers
         self._observer_max_lag_s = min(p['observer_max_lag_s'],
                                        (p['history_depth'] // 2 - HOUSEKEEPING_MASK - 1) * config.period_s)
         self._observers = _ObserverWatch(self, p['observer_stall_timeout_s'])
-        self._road_sub = self.create_subscription(JointState, ROAD_PROFILE, ignore, qos, raw=True)
-        self._command_sub = self.create_subscription(JointState, DAMPER_COMMAND, ignore, qos, raw=True)
+        self._road_sub = self.create_subscription(JointState, relative(ROAD_PROFILE), ignore, qos, raw=True)
+        self._command_sub = self.create_subscription(JointState, relative(DAMPER_COMMAND), ignore, qos, raw=True)
         self._road_reader = DirectReader(self, [self._road_sub])
         self._command_reader = DirectReader(self, [self._command_sub])
         self._diagnostics = DiagnosticsPublisher(self, 'skyhook_plant: plant')
@@ -256,7 +264,9 @@ class PlantNode(Node):
 
     def reject(self, topic: str, reason: str, stamp_ns: int) -> None:
         if self._rejects.reject(topic, reason, time.monotonic()):
-            self.get_logger().warning(f'rejected a {topic} message ({reason}, stamp {stamp_ns} ns); '
+            resolved = {ROAD_PROFILE: self._road_sub, DAMPER_COMMAND: self._command_sub}.get(topic)
+            self.get_logger().warning(f'rejected a {resolved.topic_name if resolved else topic} message ({reason}, '
+                                      f'stamp {stamp_ns} ns); '
                                       f'{self._rejects.total} rejected so far')
 
     def _status_values(self):
@@ -274,7 +284,7 @@ class PlantNode(Node):
                    ('observer_hold_s', f'{loop.observer_hold_s:.3f}'),
                    ('observers_stalled', ' '.join(self._observers.progress.stalled) or 'none')]
         values += [('live_changes', '; '.join(self._live_changes) or 'none')]
-        values += [('clock_publishers', self.count_publishers(CLOCK)),
+        values += [('clock_publishers', self.count_publishers(self._clock_pub.topic_name)),
                    ('command_publishers', self._command_sub.get_publisher_count())]
         return values + self._realtime.status_values() + self._rejects.as_key_values()
 
@@ -289,7 +299,7 @@ class PlantNode(Node):
         if loop.observer_lagging:
             level, message = WARN, (f'observer {loop.observer_lag[0]} {loop.observer_lag[1] * 1e-9:.3f} s behind: '
                                     'it may lose messages')
-        if self.count_publishers(CLOCK) > 1:
+        if self.count_publishers(self._clock_pub.topic_name) > 1:
             level, message = ERROR, f'another node publishes {self._clock_pub.topic_name}: two sim clocks'
         if loop.fallback:
             level, message = ERROR, 'no damper commands: fail-safe damping active'
@@ -354,7 +364,7 @@ class _ObserverWatch:
 
     def __init__(self, node: Node, stall_timeout_s: float):
         self.progress = ObserverProgress(stall_timeout_s)
-        self._sub = node.create_subscription(TimeReference, OBSERVER_PROGRESS, ignore, 10)
+        self._sub = node.create_subscription(TimeReference, relative(OBSERVER_PROGRESS), ignore, 10)
         self._reader = DirectReader(node, [self._sub])
 
     def refresh(self) -> None:

@@ -39,7 +39,7 @@ from skyhook_common.ros import (
     topic_wire,
 )
 from skyhook_common.stamps import NS_PER_S, stamp_to_ns
-from skyhook_common.topics import CLOCK, DWELL_VERDICT, ROAD_PROFILE
+from skyhook_common.topics import CLOCK, DWELL_VERDICT, ROAD_PROFILE, relative
 from skyhook_plant.dwell_gate import DwellGate
 from skyhook_plant.parameters import ROAD as PARAMETERS
 from skyhook_plant.road import SteppedSineRoad, make_profile
@@ -77,14 +77,15 @@ class RoadNode(Node):
         self._set_last_index()
 
         qos = rig_qos()
-        self._pub = self.create_publisher(JointState, ROAD_PROFILE, qos)
+        self._pub = self.create_publisher(JointState, relative(ROAD_PROFILE), qos)
         self._clock_sub = self.create_subscription(Clock, CLOCK, ignore, QoSProfile(
             depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST))
         self._gate = self._verdict_sub = None
         subscriptions = [self._clock_sub]
         if isinstance(self._profile, SteppedSineRoad) and self._profile.end_when_measured:
             self._gate = DwellGate(self._profile)
-            self._verdict_sub = self.create_subscription(TimeReference, DWELL_VERDICT, ignore, rig_qos(1000))
+            self._verdict_sub = self.create_subscription(TimeReference, relative(DWELL_VERDICT), ignore,
+                                                        rig_qos(1000))
             subscriptions.append(self._verdict_sub)
         self._reader = DirectReader(self, subscriptions)
         self._diagnostics = DiagnosticsPublisher(self, 'skyhook_plant: road')

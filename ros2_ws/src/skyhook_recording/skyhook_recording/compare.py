@@ -145,13 +145,15 @@ def _by_stamp(commands: Iterable[Command]) -> tuple[dict[int, tuple[float, ...]]
     return out, duplicates, repeats
 
 
-def read_commands(bag_path: str, topic: str = rig.DAMPER_COMMAND) -> list[Command]:
+def read_commands(bag_path: str, topic: str = rig.DAMPER_COMMAND, namespace: str | None = None) -> list[Command]:
     """The commands of a bag: JointState effort then velocity, keyed by header.stamp.
+
+    `topic` is a rig name in the bag's rig (of `namespace`; None: the one rig the bag holds).
 
     Raises:
         BagError: the bag cannot be read, lacks the topic or it is not a JointState.
     """
-    with BagReader(bag_path) as reader:
+    with BagReader(bag_path, namespace) as reader:
         info = reader.topics.get(topic)
         if info is None:
             raise BagError(f'bag {bag_path} has no topic {topic} '

@@ -26,7 +26,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from skyhook_common.node_support import refuse_unknown_parameters, run_node
 from skyhook_common.ros import DirectReader, ServiceResponder, drop_time_source_subscription, ignore
-from skyhook_common.topics import DIAGNOSTICS
+from skyhook_common.topics import DIAGNOSTICS, relative
 from skyhook_recording import BagError
 from skyhook_recording.config import LATCHED_TOPICS, LogClock, Received, time_rule
 from skyhook_recording.live_view import (
@@ -134,7 +134,9 @@ class LiveView(Node):
         else:
             qos = QoSProfile(depth=OTHER_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
                              history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
-        topic.subscription = self.create_subscription(message_class(topic.msgtype), topic.name, ignore, qos, raw=True)
+        # the rig of this node's namespace; served by the rig names (the layout's)
+        topic.subscription = self.create_subscription(message_class(topic.msgtype), relative(topic.name), ignore, qos,
+                                                      raw=True)
 
     def _join(self) -> None:
         """Subscribe to the per-step topics: the run has started, so no start-up count sees them."""

@@ -16,8 +16,8 @@ NON_NEGATIVE = {'minimum': 0.0}
 
 RECORDER = ParameterSpec('recorder', [
     Parameter('output', '', 'bag directory to create (must not exist)', checked_by='a new directory'),
-    Parameter('topics', ('',), 'topics to record: "/name" (rig topics) or "/name=pkg/msg/Type"; empty: every rig '
-              'topic'),
+    Parameter('topics', ('',), 'topics to record: "/name" (rig topics, in the recorder\'s namespace; the bag holds '
+              'the resolved names) or "/name=pkg/msg/Type"; empty: every rig topic'),
     Parameter('chunk_size_bytes', DEFAULT_CHUNK_SIZE_BYTES, 'MCAP chunk size; at most this is lost on SIGKILL',
               'bytes', minimum=MIN_CHUNK_SIZE_BYTES),
     Parameter('compression', 'zstd', 'chunk compression', choices=tuple(COMPRESSIONS)),
@@ -30,7 +30,9 @@ RECORDER = ParameterSpec('recorder', [
 
 REPLAY = ParameterSpec('replay', [
     Parameter('bag', '', 'bag directory or .mcap file to play', checked_by='a readable bag'),
-    Parameter('topics', ('',), f'topics to play; empty: all but {CLOCK}'),
+    Parameter('bag_namespace', '', 'namespace of the rig to play from a bag of namespaced rigs ("/" the root; "": '
+              'the one the bag holds); its topics are played by their rig names, relative to the node\'s namespace'),
+    Parameter('topics', ('',), f'topics to play (rig names); empty: all but {CLOCK}'),
     Parameter('remap', ('',), '"/from=/to" (or "/from:=/to") entries', checked_by='/from=/to'),
     Parameter('rate', 1.0, 'speed factor; 0: as fast as the consumers allow', **NON_NEGATIVE),
     Parameter('start_offset_s', 0.0, 'skip this much of the bag', 's', **NON_NEGATIVE),

@@ -1,4 +1,9 @@
-"""Reading a rosbag2 MCAP bag: topics, messages in log-time order, time windows, truncated files."""
+"""Reading a rosbag2 MCAP bag: topics, messages in log-time order, time windows, truncated files.
+
+A bag of a rig in a namespace holds the resolved names (/rig1/plant/state, /rig1/clock). The
+reader finds that namespace (or takes one) and shows the rig's topics by their rig names
+(/plant/state, /clock), so every reader of rig topics works on both kinds of bag.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +15,8 @@ from pathlib import Path
 
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
+
+from skyhook_common import topics as rig
 
 from .errors import BagError
 from .message_types import deserialize, message_type, message_type_from_definition
@@ -62,10 +69,22 @@ class BagReader:
 
     Lifecycle: `open()` (checks the file and reads the summary), `messages()`,
     `close()`; usable as a context manager.
+
+    Args:
+        path: bag directory or .mcap file.
+        namespace: the namespace of the rig to read ('' the root, '/rig1'); None: the one
+            rig namespace the bag holds (a bag of several rigs keeps its stored names).
+        rig_names: show the rig's topics by their rig names (topics.in_namespace undone);
+            False: every topic by its stored name.
     """
 
-    def __init__(self, path: Path | str):
+    def __init__(self, path: Path | str, namespace: str | None = None, rig_names: bool = True):
         self.path = Path(path)
+        self._namespace = None if namespace is None else rig.normalize_namespace(namespace)
+        self._rig_names = rig_names
+        self.rig_namespace: str | None = None    # after open(): the rig's namespace ('' root; None: several)
+        self._to_bag: dict[str, str] = {}
+        self._from_bag: dict[str, str] = {}
         self._stream = None
         self._reader = None
         self.topics: dict[str, TopicInfo] = {}
@@ -117,7 +136,12 @@ class BagReader:
                 channel.topic, schema.name, counts.get(channel.id, 0),
                 parse_qos_yaml(channel.metadata.get('offered_qos_profiles', '')),
                 channel.metadata.get('topic_type_hash', ''), schema.data.decode('utf-8'))
-        self.topics = topics
+        try:
+            self.rig_namespace = self._find_namespace(topics)
+        except BagError:
+            self.close()
+            raise
+        self.topics = self._rig_view(topics) if self._rig_names and self.rig_namespace else topics
         self.start_time_ns = summary.statistics.message_start_time
         self.end_time_ns = summary.statistics.message_end_time
         self.message_count = summary.statistics.message_count
@@ -136,15 +160,44 @@ class BagReader:
             wanted = list(topics)
             unknown = [t for t in wanted if t not in self.topics]
             if unknown:
+                several = '' if self.rig_namespace is not None else ' (rigs of several namespaces: choose one)'
                 raise BagError(f'{self.path} has no topic {", ".join(unknown)} '
-                               f'(it has: {", ".join(sorted(self.topics)) or "none"})')
+                               f'(it has: {", ".join(sorted(self.topics)) or "none"}){several}')
+            wanted = [self._to_bag.get(t, t) for t in wanted]
         try:
             for _, channel, message in self._reader.iter_messages(
                     topics=wanted, starting_at=start_ns, ending_at=stop_ns, log_time_order=True):
-                yield BagMessage(channel.topic, message.log_time, message.publish_time,
-                                 message.data, message.sequence)
+                yield BagMessage(self._from_bag.get(channel.topic, channel.topic), message.log_time,
+                                 message.publish_time, message.data, message.sequence)
         except Exception as exc:  # mcap, zstd and lz4 each raise their own types on corrupt data
             raise BagError(f'{self.path} is corrupt: {type(exc).__name__}: {exc}') from None
+
+    def _find_namespace(self, topics: dict) -> str | None:
+        found = rig.rig_namespaces(topics)
+        if self._namespace is None:
+            return found[0] if len(found) == 1 else '' if not found else None
+        if self._namespace not in found:
+            raise BagError(f'{self.path} holds no rig in namespace {self._namespace or "/"} '
+                           f'(its rigs: {", ".join(n or "/" for n in found) or "none"})')
+        return self._namespace
+
+    def _rig_view(self, topics: dict) -> dict:
+        """The topics with the rig's by their rig names; the rest as stored (a stored name that
+        a rig topic takes, e.g. /clock beside /rig1/clock, is left out)."""
+        namespace = self.rig_namespace
+        for name in topics:
+            rig_name = name[len(namespace):]
+            if name.startswith(namespace + '/') and rig.in_namespace(rig_name, namespace) == name:
+                self._to_bag[rig_name], self._from_bag[name] = name, rig_name
+        view = {}
+        for name, info in topics.items():
+            rig_name = self._from_bag.get(name)
+            if rig_name is not None:
+                view[rig_name] = TopicInfo(rig_name, info.msgtype, info.message_count, info.offered_qos,
+                                           info.type_hash, info.definition)
+            elif name not in self._to_bag:
+                view[name] = info
+        return view
 
     def decode(self, message: BagMessage):
         """Decode a message of this bag (rosbags message object)."""

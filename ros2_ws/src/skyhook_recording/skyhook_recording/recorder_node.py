@@ -91,7 +91,8 @@ def offered_qos(profile, topic: str = '') -> OfferedQos:
 
 class _Topic:
     def __init__(self, name: str, msgtype: str, subscription):
-        self.name = name
+        self.name = name                               # as configured (a rig topic: its rig name)
+        self.bag_name = subscription.topic_name        # as resolved (namespace, remaps): the bag's name
         self.msgtype = msgtype
         self.subscription = subscription
         self.bag_id: int | None = None
@@ -149,8 +150,8 @@ class Recorder(Node):
         self._ready = True
         if self.config.ready_file:
             Path(self.config.ready_file).write_text('\n'.join(self.topics) + '\n', encoding='utf-8')
-        self.get_logger().info('ready' + (f' ({", ".join(self.config.ready_topics)} matched)'
-                                          if self.config.ready_topics else ''))
+        matched = ', '.join(self.topics[t].bag_name for t in self.config.ready_topics)
+        self.get_logger().info('ready' + (f' ({matched} matched)' if matched else ''))
 
     def _unready(self) -> None:
         if self.config.ready_file:
@@ -161,7 +162,8 @@ class Recorder(Node):
         if name in LATCHED_TOPICS:
             qos = QoSProfile(depth=self.config.qos_depth, reliability=ReliabilityPolicy.RELIABLE,
                              history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        sub = self.create_subscription(message_class(msgtype), name, lambda _m: None, qos, raw=True)
+        # a rig topic relative to the recorder's namespace (its rig's), so the bag holds the resolved names
+        sub = self.create_subscription(message_class(msgtype), rig.relative(name), lambda _m: None, qos, raw=True)
         self.topics[name] = _Topic(name, msgtype, sub)
 
     def run(self) -> int:
@@ -242,9 +244,9 @@ class Recorder(Node):
 
     def _add_to_bag(self, topic: _Topic) -> int:
         """Register the topic in the bag at its first message, with its publishers' QoS."""
-        infos = self.get_publishers_info_by_topic(topic.name)
+        infos = self.get_publishers_info_by_topic(topic.bag_name)
         profiles = [offered_qos(i.qos_profile, topic.name) for i in infos if i.topic_type == topic.msgtype]
-        return self.writer.add_topic(topic.name, message_type(topic.msgtype), profiles)
+        return self.writer.add_topic(topic.bag_name, message_type(topic.msgtype), profiles)
 
     def _housekeeping(self) -> None:
         now = time.monotonic()
@@ -260,14 +262,16 @@ class Recorder(Node):
 
     def _poll_graph(self) -> None:
         """Warn about topics published with another type; subscribe to new ones (discover)."""
+        recorded = {topic.bag_name: topic for topic in self.topics.values()}
         for name, types in self.get_topic_names_and_types():
-            topic = self.topics.get(name)
+            topic = recorded.get(name)
             if topic is not None:
                 if any(t != topic.msgtype for t in types):
                     self.get_logger().warning(f'topic {name} is also published as {", ".join(types)}; '
                                            f'recording {topic.msgtype} only', once=True)
                 continue
-            if not self.config.discover or name in IGNORED_TOPICS or len(types) != 1:
+            if not self.config.discover or name in IGNORED_TOPICS or name.endswith(rig.OBSERVER_PROGRESS) \
+                    or len(types) != 1:
                 continue
             try:
                 message_type(types[0])
@@ -290,8 +294,9 @@ class Recorder(Node):
                                       f'stamp and {self.clock.bad_clocks} such /clock messages were logged '
                                       f'at the sim time of their receipt')
         if late:
-            self.get_logger().warning('published before the first message recorded (the subscription was matched '
-                                   'late): ' + ', '.join(f'{topic} {n}' for topic, n in sorted(late.items())))
+            missed = ', '.join(f'{self.topics[topic].bag_name} {n}' for topic, n in sorted(late.items()))
+            self.get_logger().warning(f'published before the first message recorded (the subscription was matched '
+                                      f'late): {missed}')
 
 
 def main(args=None) -> int:

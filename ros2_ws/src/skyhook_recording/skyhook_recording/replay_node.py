@@ -73,15 +73,17 @@ class Replay(Node):
         depth = p['qos_depth']
         self.qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
                               history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
-        self.reader = BagReader(self.config.bag)
+        # the bag's rig topics by their rig names (a namespaced rig's bag too), published
+        # relative to this node's namespace: `__ns:=/rig1` plays a bag into a rig in /rig1
+        self.reader = BagReader(self.config.bag, namespace=p['bag_namespace'] or None)
         self.reader.open()
         self.played = self._choose_topics()
         self.publishers_by_topic = {}
         for topic in self.played:
             info = self.reader.topics[topic]
-            self._check_graph_type(self.config.published_name(topic), info.msgtype)
+            self._check_graph_type(self._resolved(topic), info.msgtype)
             self.publishers_by_topic[topic] = self.create_publisher(
-                message_class(info.msgtype), self.config.published_name(topic), self.qos)
+                message_class(info.msgtype), rig.relative(self.config.published_name(topic)), self.qos)
         self.clock_pub = self.create_publisher(Clock, rig.CLOCK, self.qos) if self.config.publish_clock else None
         self.clock_sub = None if self.config.publish_clock else self.create_subscription(
             Clock, rig.CLOCK, lambda _m: None, self.qos, raw=True)
@@ -92,7 +94,8 @@ class Replay(Node):
                 raise ReplayError(f'lockstep_topic {self.config.lockstep_topic} ({info.msgtype}) has no '
                                   f'header.stamp to match answers by')
             reply_type = self._reply_type()
-            self.reply_sub = self.create_subscription(message_class(reply_type), self.config.lockstep_reply_topic,
+            self.reply_sub = self.create_subscription(message_class(reply_type),
+                                                      rig.relative(self.config.lockstep_reply_topic),
                                                       lambda _m: None, self.qos, raw=True)
         self.published = {t: 0 for t in self.played}
         self._stamped = {t for t in self.played
@@ -128,6 +131,10 @@ class Replay(Node):
             return RIG_TOPIC_TYPES[name]
         raise ReplayError(f'lockstep_reply_topic {name}: type unknown (not in the bag, not on the graph)')
 
+    def _resolved(self, topic: str) -> str:
+        """The name a played topic is published on (remapped, in this node's namespace)."""
+        return self.resolve_topic_name(rig.relative(self.config.published_name(topic)))
+
     def _check_graph_type(self, name: str, msgtype: str) -> None:
         for topic, types in self.get_topic_names_and_types():
             if topic == name and any(t != msgtype for t in types):
@@ -146,7 +153,7 @@ class Replay(Node):
         while time.monotonic() < deadline and not self._stop:
             if time.monotonic() >= next_check:   # discovery goes on: check the types again
                 for topic in self.played:
-                    self._check_graph_type(self.config.published_name(topic), self.reader.topics[topic].msgtype)
+                    self._check_graph_type(self._resolved(topic), self.reader.topics[topic].msgtype)
                 next_check = time.monotonic() + 0.1
             if all(pub.get_subscription_count() >= n for pub, n in wanted.items()):
                 return
@@ -187,13 +194,14 @@ class Replay(Node):
             if self._stop:
                 return False
             if self.clock_watch.gone(self.clock_sub.get_publisher_count()):
-                self.get_logger().info(f'followed {rig.CLOCK} stopped at {self.followed_clock_ns * 1e-9:.6f} s '
+                self.get_logger().info(f'followed {self.clock_sub.topic_name} stopped at '
+                                       f'{self.followed_clock_ns * 1e-9:.6f} s '
                                        f'({self.clock_watch.silent_for_s():.1f} s ago): its owner has gone; '
                                        f'stopping before the message at {t_ns} ns')
                 return False
             if time.monotonic() - last_change > IDLE_WARN_S:
-                self.get_logger().warning(f'followed {rig.CLOCK} stands at {self.followed_clock_ns} ns, '
-                                       f'next message at {t_ns} ns; waiting')
+                self.get_logger().warning(f'followed {self.clock_sub.topic_name} stands at {self.followed_clock_ns} '
+                                          f'ns, next message at {t_ns} ns; waiting')
                 last_change = time.monotonic()
             self._wait_on(self.clock_sub, POLL_S)
 
@@ -211,7 +219,7 @@ class Replay(Node):
                 return False
             remaining = deadline - time.monotonic()
             if remaining <= 0:
-                raise ReplayError(f'no answer on {self.config.lockstep_reply_topic} to the '
+                raise ReplayError(f'no answer on {self.reply_sub.topic_name} to the '
                                   f'{self.config.lockstep_topic} message stamped {stamp_ns} ns within '
                                   f'{self.config.reply_timeout_s} s')
             self._wait_on(self.reply_sub, min(POLL_S, remaining))
@@ -239,8 +247,8 @@ class Replay(Node):
         clock_period_ns = round(cfg.clock_period_s * NS_PER_S)
         last_clock_ns = None
         wall0 = None   # set at the first message: the start-up work below (logging, the first chunk) is no lag
-        clock_source = f'own clock, rate {cfg.rate}' if cfg.publish_clock else f'following {rig.CLOCK}'
-        self.get_logger().info(f'playing {", ".join(self.played)} from {cfg.bag} '
+        clock_source = f'own clock, rate {cfg.rate}' if cfg.publish_clock else f'following {self.clock_sub.topic_name}'
+        self.get_logger().info(f'playing {", ".join(self._resolved(t) for t in self.played)} from {cfg.bag} '
                                f'({clock_source})')
         services = ServiceResponder(self)
         for message in self.reader.messages(self.played, start_ns=begin_ns, stop_ns=stop_ns):
@@ -266,7 +274,7 @@ class Replay(Node):
                     break
         flush_publishers([p for p in [*self.publishers_by_topic.values(), self.clock_pub] if p is not None],
                          cfg.reply_timeout_s, logger=self.get_logger())
-        counts = ', '.join(f'{k} {v}' for k, v in self.published.items())
+        counts = ', '.join(f'{self.publishers_by_topic[k].topic_name} {v}' for k, v in self.published.items())
         self.get_logger().info(f'replay done: {counts}')
         return 0
 

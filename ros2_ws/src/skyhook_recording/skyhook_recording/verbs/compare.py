@@ -26,12 +26,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('actual', help='bag with the commands of the controller under test')
     parser.add_argument('--topic', default=rig.DAMPER_COMMAND, help='command topic in both bags')
     parser.add_argument('--actual-topic', default=None, help='command topic in ACTUAL if different')
+    parser.add_argument('--namespace', default=None,
+                        help='namespace of the rig in a bag of several namespaced rigs (default: the one each bag '
+                             'holds; "/" the root)')
     parser.add_argument('--tolerance', type=float, default=0.0,
                         help='largest |difference| counted as equal (default 0: bitwise)')
     args = parser.parse_args(argv)
     try:
-        expected = read_commands(args.expected, args.topic)
-        actual = read_commands(args.actual, args.actual_topic or args.topic)
+        expected = read_commands(args.expected, args.topic, args.namespace)
+        actual = read_commands(args.actual, args.actual_topic or args.topic, args.namespace)
         result = compare_commands(expected, actual, args.tolerance)
     except (BagError, ValueError) as exc:
         print(f'bag_compare: {exc}', file=sys.stderr)

@@ -24,6 +24,7 @@ class BagSummary:
     message_count: int
     topics: list[tuple[str, str, int]] = field(default_factory=list)
     complete: bool = True
+    rig_namespace: str | None = ''    # the namespace of the bag's rig ('' the root; None: several)
 
 
 def bag_summary(path: str) -> BagSummary:
@@ -32,7 +33,7 @@ def bag_summary(path: str) -> BagSummary:
     Raises:
         BagError: unreadable bag.
     """
-    with BagReader(path) as reader:
+    with BagReader(path, rig_names=False) as reader:
         topics = [(t.name, t.msgtype, t.message_count) for t in reader.topics.values()]
         try:
             read_metadata_file(path)
@@ -40,7 +41,8 @@ def bag_summary(path: str) -> BagSummary:
         except BagError:
             complete = False
         return BagSummary(path, (reader.end_time_ns - reader.start_time_ns) / NS_PER_S,
-                          reader.start_time_ns / NS_PER_S, reader.message_count, topics, complete)
+                          reader.start_time_ns / NS_PER_S, reader.message_count, topics, complete,
+                          reader.rig_namespace)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -57,6 +59,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f'duration:   {s.duration_s:.9f} s')
     print(f'start:      {s.start_s:.9f} s')
     print(f'messages:   {s.message_count}')
+    if s.rig_namespace != '':
+        print(f'rig:        {s.rig_namespace or "several namespaces"}')
     width = max((len(t[0]) for t in s.topics), default=5)
     for name, msgtype, count in s.topics:
         print(f'  {name:<{width}}  {msgtype:<36} {count}')
