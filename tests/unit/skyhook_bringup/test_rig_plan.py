@@ -135,6 +135,7 @@ def test_dwells_that_end_when_measured_need_the_analysis_and_a_lockstep_plant(tm
     assert lockstep.params['road']['stepped_sine.end_when_measured'] is True and lockstep.notes == []
     assert lockstep.params['plant']['duration_s'] == 10.0      # the longest road; the road ends it sooner
     assert lockstep.params['plant']['road_timeout_s'] == 45.0   # the first verdict waits for the parameters
+    assert lockstep.params['road']['clock_silent_timeout_s'] == 45.0   # the clock stands still meanwhile
     with pytest.raises(LaunchError, match='end_when_measured needs the live analysis'):
         plan_rig(load_parameters(path), measured, with_analysis=False)
     realtime = plan_rig(load_parameters(path), {**measured, 'plant': {'mode': 'realtime'}})

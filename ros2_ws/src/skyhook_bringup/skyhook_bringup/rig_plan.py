@@ -347,10 +347,14 @@ def plan_rig(params: dict, overrides: Mapping[str, Mapping] = (), record: bool =
             raise LaunchError('road: stepped_sine.end_when_measured needs the live analysis, which this rig does '
                               'not run (set it to false)')
         # The road waits for the analysis' first verdict, which waits for the rig's parameters:
-        # the lockstep plant must wait for the road that long.
+        # the lockstep plant must wait for the road that long, and the road must not take the
+        # clock standing still meanwhile for a plant that has gone.
         analysis_wait_s = float(params[ANALYSIS.name].get('parameter_timeout_s', 30.0)) + ANALYSIS_START_S
         params[PLANT.name]['road_timeout_s'] = max(float(params[PLANT.name].get('road_timeout_s', 10.0)),
                                                    analysis_wait_s)
+        silent_s = float(params[ROAD.name].get('clock_silent_timeout_s', 10.0))
+        if silent_s > 0.0:
+            params[ROAD.name]['clock_silent_timeout_s'] = max(silent_s, analysis_wait_s)
         if params[PLANT.name].get('mode') == 'realtime':
             # A realtime plant cannot wait for a road held back by the verdicts.
             params[ROAD.name]['stepped_sine.end_when_measured'] = False
