@@ -180,3 +180,17 @@ def test_a_namespace_moves_every_node_and_remaps_the_clock_inside_it(launch_file
         assert node.kwargs['remappings'] == [('/clock', '/rig2/clock')]
     document = yaml.safe_load(Path(nodes['plant_node'].kwargs['parameters'][0]).read_text())
     assert set(document) == {'/rig2/recorder', '/rig2/controller', '/rig2/analysis', '/rig2/road', '/rig2/plant'}
+
+
+def test_what_is_not_given_comes_from_the_config_file_or_preset(launch_file):
+    """The launch arguments left out do not shadow the file's values (a preset's delay model and tau)."""
+    _, params = _run(launch_file, config='compensation')
+    controller = params['controller']
+    assert (controller['delay_applies_to'], controller['tau_s'], controller['compensation'],
+            controller['compensation_road']) == ('command', 0.02, 'predictor', 'held')
+    assert params['plant']['damper_mode'] == 'force' and params['plant']['mode'] == 'lockstep'
+    _, overridden = _run(launch_file, config='compensation', tau_s='0.01', compensation='none',
+                         delay_model='paper')
+    controller = overridden['controller']
+    assert (controller['delay_applies_to'], controller['tau_s'], controller['compensation']) == \
+        ('relative_velocity', 0.01, 'none')

@@ -32,23 +32,26 @@ from skyhook_bringup.rig_plan import (
     LIVE_VIEW,
     OBSERVER_TRANSPORT_ENV,
     PLANT,
+    PRESETS,
     RECORDER,
     ROAD,
+    config_path,
+    delay_model_overrides,
     load_parameters,
     plan_rig,
     realtime_overrides,
 )
-from skyhook_common.delay_models import MODEL_NAMES, model_settings
+from skyhook_common.delay_models import MODEL_NAMES
 from skyhook_common.topics import CLOCK, in_namespace, normalize_namespace
 
 ARGUMENTS = [
     ('config', os.path.join(get_package_share_directory('skyhook_bringup'), 'config', 'paper.yaml'),
-     'ROS parameter file shared by all rig nodes'),
-    ('mode', 'lockstep', 'plant stepping: lockstep | realtime'),
-    ('delay_model', 'paper', 'paper | force | coefficient | passive (no controller)'),
-    ('tau_s', '0.01', 'transport delay, s'),
-    ('law', 'skyhook_on_off', 'control law name'),
-    ('compensation', 'none', "the controller's delay compensation: none | predictor | phase_lead"),
+     'ROS parameter file shared by all rig nodes, or a shipped preset by name: ' + ', '.join(PRESETS)),
+    ('mode', '', 'plant stepping: lockstep | realtime ("" = from config)'),
+    ('delay_model', '', 'paper | force | coefficient | passive (no controller) ("" = from config)'),
+    ('tau_s', '', 'transport delay, s ("" = from config)'),
+    ('law', '', 'control law name ("" = from config)'),
+    ('compensation', '', "the controller's delay compensation: none | predictor | phase_lead (\"\" = from config)"),
     ('profile', '', 'road profile override: harmonic | stepped_sine | chirp | iso8608 | bump ("" = from config)'),
     ('freq_hz', '1.3', 'harmonic road frequency, Hz (with profile:=harmonic)'),
     ('freqs_hz', '', 'stepped-sine frequencies, Hz, e.g. "[1.0, 1.3, 5.0]" ("" = from config)'),
@@ -101,15 +104,20 @@ def _nodes(context):
         raise ValueError(f"observer_transport '{arg['observer_transport']}' must be one of "
                          f"{', '.join(OBSERVER_TRANSPORT_ENV)}")
     observer_env = OBSERVER_TRANSPORT_ENV[arg['observer_transport']]
-    if arg['delay_model'] not in MODEL_NAMES:
+    if arg['delay_model'] and arg['delay_model'] not in MODEL_NAMES:
         raise ValueError(f"delay_model '{arg['delay_model']}' must be one of {', '.join(MODEL_NAMES)}")
-    applies_to, damper_mode = model_settings(arg['delay_model'])
-    overrides = {
-        'road': {},
-        'plant': {'mode': arg['mode'], 'damper_mode': damper_mode, 'duration_s': float(arg['duration_s'])},
-        'controller': {'use_sim_time': True, 'law': arg['law'], 'tau_s': float(arg['tau_s']),
-                       'delay_applies_to': applies_to or 'command', 'compensation': arg['compensation']},
-    }
+    # What is not given comes from the parameter file, as with the project's launcher.
+    overrides = {'road': {}, 'plant': {'duration_s': float(arg['duration_s'])}, 'controller': {'use_sim_time': True}}
+    if arg['delay_model']:
+        for node, values in delay_model_overrides(arg['delay_model']).items():
+            overrides[node].update(values)
+    given = {('plant', 'mode'): arg['mode'], ('controller', 'law'): arg['law'],
+             ('controller', 'compensation'): arg['compensation']}
+    for (node, name), value in given.items():
+        if value:
+            overrides[node][name] = value
+    if arg['tau_s']:
+        overrides['controller']['tau_s'] = float(arg['tau_s'])
     record = arg['record'].lower() in ('true', '1', 'yes')
     overrides['analysis'] = {'use_sim_time': True, 'report_dir': os.path.abspath(arg['report_dir'])
                              if arg['report_dir'] else ''}
@@ -131,7 +139,7 @@ def _nodes(context):
     # One merged file, as the project's launcher writes: a dict after the file would be a
     # wildcard entry and lose against the file's node sections. An unknown node or parameter
     # name (file or argument) is refused here, before any node starts (LaunchError).
-    plan = plan_rig(load_parameters(arg['config']), overrides, record=record, bounded=False)
+    plan = plan_rig(load_parameters(config_path(arg['config'])), overrides, record=record, bounded=False)
     if float(arg['duration_s']) > 0:
         plan.params['plant']['duration_s'] = float(arg['duration_s'])
     merged_dir = Path(tempfile.mkdtemp(prefix='skyhook_rig_'))
