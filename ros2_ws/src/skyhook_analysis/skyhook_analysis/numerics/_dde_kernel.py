@@ -19,6 +19,13 @@ Discontinuities of the on-off law are not stepped over:
   above ~10 Hz), the motion slides: the damper force is the equivalent force that keeps
   the surface velocity at zero, clipped to the two forces the damper can give; sliding
   ends when the equivalent force leaves that interval.
+
+Compensation (cfg[COMP], see dde.py): with the predictor the law's variables are the
+velocities less the road error's harmonic (_shift), with no delay, so the current-state
+path runs on moving surfaces; with the phase lead the filter states are integrated with
+the car (_rk4_lead) and, for force and coefficient, the delayed law reads the history of
+the led velocities (buffer width LED_WIDTH). Plain laws run the code paths they ran
+before, with zero offsets (bit for bit the same results).
 """
 
 from __future__ import annotations
@@ -45,9 +52,21 @@ FREE, SLIDE_BODY, SLIDE_STROKE = 0, 1, 2
 #: start, then a ring of past switching instants (in steps) from EVENTS on; its length
 #: is EVENTS + EVENT_FIELDS * EVENT_RING.
 HEAD, TAIL, LOOK, EVENTS = 5, 6, 7, 8
-#: cfg row: [model code, c_min, c_max, tau / h, h, w, b, M, passive c, L, then
-#: cos and sin of the excitation phase at the 2 M + 1 half-step points of a period].
-TABLE = 10
+#: cfg row: [model code, c_min, c_max, tau / h, h, w, b, M, passive c, L, compensation
+#: code, the predictor's velocity errors (Re, Im of E_v1, E_v2), lead pole ratio g,
+#: lead time constant g tau (s), then cos and sin of the excitation phase at the
+#: 2 M + 1 half-step points of a period].
+COMP, SHIFT, LEAD_G, LEAD_T = 10, 11, 15, 16
+TABLE = 17
+#: Compensation codes (cfg[COMP]).
+NO_COMP, PREDICT, LEAD = 0, 1, 2
+#: Columns of the state and history buffers (hx values, hd derivatives): x1, x1', x2,
+#: x2' (PLAIN_WIDTH); with the phase lead also the lead's filter states z1, z2 (Z1, Z2;
+#: model paper: one, on the delayed relative velocity, in Z1) and, where the law sees
+#: led velocities (models force and coefficient: LED_WIDTH), the led velocities
+#: L[x1'], L[x2'] (V1L, V2L), whose history the delayed law reads instead of x1', x2'.
+PLAIN_WIDTH, LEAD_WIDTH, LED_WIDTH = 4, 6, 8
+Z1, Z2, V1L, V2L = 4, 5, 6, 7
 #: Each past switching instant: (time in steps, v1, v2, a1 before, a2 before, a1 after,
 #: a2 after): the history's velocity has a kink there, which interpolation must respect.
 EVENT_FIELDS = 7
@@ -94,12 +113,13 @@ def _delayed_vel(hx, hd, st, k, theta, tau_steps, h):
     keeps its fourth order across switchings.
     """
     L = hx.shape[0]
+    c1, c2 = (V1L, V2L) if hx.shape[1] == LED_WIDTH else (1, 3)
     u = k + theta - tau_steps
     j = int(math.floor(u))
     a = j % L
     c = a + 1 if a + 1 < L else 0
-    t0, v10, v20, a10, a20 = float(j), hx[a, 1], hx[a, 3], hd[a, 1], hd[a, 3]
-    t1, v11, v21, a11, a21 = float(j + 1), hx[c, 1], hx[c, 3], hd[c, 1], hd[c, 3]
+    t0, v10, v20, a10, a20 = float(j), hx[a, c1], hx[a, c2], hd[a, c1], hd[a, c2]
+    t1, v11, v21, a11, a21 = float(j + 1), hx[c, c1], hx[c, c2], hd[c, c1], hd[c, c2]
     ring = EVENT_RING
     p = int(st[LOOK])
     tail = int(st[TAIL])
@@ -132,15 +152,16 @@ def _record_event(car, cfg, X, hx, hd, st, k, kk, theta, coeff, mode, d_left, tm
         return
     ring = EVENT_RING
     _rhs(car, cfg, X, hx, hd, st, k, kk, theta, coeff, mode, tmp)
+    c1, c2 = (V1L, V2L) if hx.shape[1] == LED_WIDTH else (1, 3)
     tail = int(st[TAIL])
     base = EVENTS + EVENT_FIELDS * (tail % ring)
     st[base] = k + theta
-    st[base + 1] = X[1]
-    st[base + 2] = X[3]
-    st[base + 3] = d_left[1]
-    st[base + 4] = d_left[3]
-    st[base + 5] = tmp[1]
-    st[base + 6] = tmp[3]
+    st[base + 1] = X[c1]
+    st[base + 2] = X[c2]
+    st[base + 3] = d_left[c1]
+    st[base + 4] = d_left[c2]
+    st[base + 5] = tmp[c1]
+    st[base + 6] = tmp[c2]
     st[TAIL] = tail + 1
 
 
@@ -157,14 +178,41 @@ def _road(cfg, kk, theta):
 
 
 @nb.njit(cache=True, inline='always')
-def _sliding_force(car, x1, v1, x2, v2, xin, vin, fa, fb, mode):
-    """Equivalent force holding the sliding surface's velocity, clipped to [fa, fb]."""
+def _shift(cfg, kk, theta):
+    """The predictor's error on the law's switching variables at step kk + theta of the period.
+
+    (e_b, e_s, e_b', e_s'): e_b = e_v2 and e_s = e_v2 - e_v1 of e(t) = Re(E e^(j w t)),
+    so the law sees x2' - e_b and x2' - x1' - e_s; all zero without the predictor.
+    """
+    if cfg[COMP] != PREDICT:
+        return 0.0, 0.0, 0.0, 0.0
+    w, M = cfg[5], int(cfg[7])
+    t2 = 2.0 * theta
+    if t2 == 0.0 or t2 == 1.0 or t2 == 2.0:
+        idx = 2 * kk + int(t2)
+        c, s = cfg[TABLE + idx], cfg[TABLE + 2 * M + 1 + idx]
+    else:
+        phase = 2.0 * math.pi * (kk + theta) / M
+        c, s = math.cos(phase), math.sin(phase)
+    r1, i1, r2, i2 = cfg[SHIFT], cfg[SHIFT + 1], cfg[SHIFT + 2], cfg[SHIFT + 3]
+    e2 = r2 * c - i2 * s
+    d2 = -w * (r2 * s + i2 * c)
+    return e2, e2 - (r1 * c - i1 * s), d2, d2 + w * (r1 * s + i1 * c)
+
+
+@nb.njit(cache=True, inline='always')
+def _sliding_force(car, x1, v1, x2, v2, xin, vin, fa, fb, mode, rate_b, rate_s):
+    """Equivalent force holding the sliding surface's velocity, clipped to [fa, fb].
+
+    rate_b, rate_s: the rate the surface's variable must keep (the predictor's error
+    rates e_b', e_s'; 0 without it).
+    """
     a1z, a2z = _acc(car, x1, v1, x2, v2, xin, vin, 0.0)
     a1u, a2u = _acc(car, x1, v1, x2, v2, xin, vin, 1.0)
     if mode == SLIDE_BODY:
-        g0, g1 = a2z, a2u - a2z
+        g0, g1 = a2z - rate_b, a2u - a2z
     else:
-        g0, g1 = a2z - a1z, (a2u - a1u) - (a2z - a1z)
+        g0, g1 = a2z - a1z - rate_s, (a2u - a1u) - (a2z - a1z)
     feq = -g0 / g1
     lo, hi = min(fa, fb), max(fa, fb)
     return min(max(feq, lo), hi), feq
@@ -172,21 +220,27 @@ def _sliding_force(car, x1, v1, x2, v2, xin, vin, fa, fb, mode):
 
 @nb.njit(cache=True, inline='always')
 def _inputs(cfg, hx, hd, st, k, kk, theta):
-    """Road (x_in, v_in) and delayed relative velocity at time (k + theta) h.
+    """Road (x_in, v_in), delayed relative velocity and sliding rates at time (k + theta) h.
 
     The parts of the right-hand side that depend on the time only: RK4 stages at one
-    time share them.
+    time share them. Without a delay, vrd is the offset of the relative velocity the law
+    sees (-e_s with the predictor, else 0) and rate_b, rate_s the sliding rates (_shift).
     """
     xin, vin = _road(cfg, kk, theta)
     vrd = 0.0
+    rate_b = 0.0
+    rate_s = 0.0
     if int(cfg[0]) != PASSIVE and cfg[3] > 0.0:
         v1d, v2d = _delayed_vel(hx, hd, st, k, theta, cfg[3], cfg[4])
         vrd = v2d - v1d
-    return xin, vin, vrd
+    elif cfg[COMP] == PREDICT:
+        _, e_s, rate_b, rate_s = _shift(cfg, kk, theta)
+        vrd = -e_s
+    return xin, vin, vrd, rate_b, rate_s
 
 
 @nb.njit(cache=True, inline='always')
-def _deriv(car, cfg, x1, v1, x2, v2, xin, vin, vrd, coeff, mode):
+def _deriv(car, cfg, x1, v1, x2, v2, xin, vin, vrd, rate_b, rate_s, coeff, mode):
     """Derivative of (x1, v1, x2, v2) given the time's inputs (see _inputs)."""
     code, cmin, cmax, tau_steps = int(cfg[0]), cfg[1], cfg[2], cfg[3]
     vr = v2 - v1
@@ -194,21 +248,52 @@ def _deriv(car, cfg, x1, v1, x2, v2, xin, vin, vrd, coeff, mode):
         force = coeff * vr
     else:
         if not tau_steps > 0.0:
-            vrd = vr
+            vrd = vr + vrd
         if mode == FREE:
             force = coeff * (vr if code == COEFFICIENT else vrd)
         else:
-            force, _ = _sliding_force(car, x1, v1, x2, v2, xin, vin, cmax * vrd, cmin * vrd, mode)
+            force, _ = _sliding_force(car, x1, v1, x2, v2, xin, vin, cmax * vrd, cmin * vrd, mode,
+                                      rate_b, rate_s)
     a1, a2 = _acc(car, x1, v1, x2, v2, xin, vin, force)
     return v1, a1, v2, a2
 
 
 @nb.njit(cache=True, inline='always')
+def _lead(cfg, u, v1, v2, z1, z2):
+    """The phase lead at one stage: (relative velocity for the law, z1', z2').
+
+    L(s) = 1/g + (1 - 1/g) / (1 + g tau s): output u / g + (1 - 1/g) z with
+    z' = (u - z) / (g tau). Model paper: u is the delayed relative velocity (filter z1,
+    its output the law's); otherwise the filters z1, z2 take x1', x2' and the law's
+    input (from the led history) passes unchanged.
+    """
+    g, T = cfg[LEAD_G], cfg[LEAD_T]
+    if int(cfg[0]) == PAPER:
+        return u / g + (1.0 - 1.0 / g) * z1, (u - z1) / T, 0.0
+    return u, (v1 - z1) / T, (v2 - z2) / T
+
+
+@nb.njit(cache=True, inline='always')
+def _led_columns(cfg, X, d):
+    """Fill the led velocities and their derivatives (V1L, V2L) from the state and filters."""
+    g = cfg[LEAD_G]
+    a, c = 1.0 / g, 1.0 - 1.0 / g
+    X[V1L] = a * X[1] + c * X[Z1]
+    X[V2L] = a * X[3] + c * X[Z2]
+    d[V1L] = a * d[1] + c * d[Z1]
+    d[V2L] = a * d[3] + c * d[Z2]
+
+
+@nb.njit(cache=True, inline='always')
 def _rhs(car, cfg, X, hx, hd, st, k, kk, theta, coeff, mode, out):
-    """Derivative of X = (x1, v1, x2, v2) at time (k + theta) h, into out."""
-    xin, vin, vrd = _inputs(cfg, hx, hd, st, k, kk, theta)
-    out[0], out[1], out[2], out[3] = _deriv(car, cfg, X[0], X[1], X[2], X[3], xin, vin, vrd,
+    """Derivative of X = (x1, v1, x2, v2[, filters, led velocities]) at time (k + theta) h, into out."""
+    xin, vin, vrd, rb, rs = _inputs(cfg, hx, hd, st, k, kk, theta)
+    if cfg[COMP] == LEAD:
+        vrd, out[Z1], out[Z2] = _lead(cfg, vrd, X[1], X[3], X[Z1], X[Z2])
+    out[0], out[1], out[2], out[3] = _deriv(car, cfg, X[0], X[1], X[2], X[3], xin, vin, vrd, rb, rs,
                                             coeff, mode)
+    if X.size == LED_WIDTH:
+        _led_columns(cfg, X, out)
 
 
 @_step_jit
@@ -220,34 +305,74 @@ def _rk4(car, cfg, X, hx, hd, st, k, kk, th0, th1, coeff, mode, d0, d1, have_d0)
     again. The time's inputs are evaluated once per stage time: k2 and k3 share the
     midpoint's, k4 and the end derivative th1's.
     """
+    if cfg[COMP] == LEAD:
+        _rk4_lead(car, cfg, X, hx, hd, st, k, kk, th0, th1, coeff, mode, d0, d1)
+        return
     h = cfg[4]
     dt = (th1 - th0) * h
     x1, v1, x2, v2 = X[0], X[1], X[2], X[3]
     if have_d0:
         p1, p2, p3, p4 = d0[0], d0[1], d0[2], d0[3]
     else:
-        xin, vin, vrd = _inputs(cfg, hx, hd, st, k, kk, th0)
-        p1, p2, p3, p4 = _deriv(car, cfg, x1, v1, x2, v2, xin, vin, vrd, coeff, mode)
+        xin, vin, vrd, rb, rs = _inputs(cfg, hx, hd, st, k, kk, th0)
+        p1, p2, p3, p4 = _deriv(car, cfg, x1, v1, x2, v2, xin, vin, vrd, rb, rs, coeff, mode)
         d0[0], d0[1], d0[2], d0[3] = p1, p2, p3, p4
     if dt <= 0.0:
         for i in range(4):
             d1[i] = d0[i]
         return
     thm = 0.5 * (th0 + th1)
-    xin, vin, vrd = _inputs(cfg, hx, hd, st, k, kk, thm)
+    xin, vin, vrd, rb, rs = _inputs(cfg, hx, hd, st, k, kk, thm)
     q1, q2, q3, q4 = _deriv(car, cfg, x1 + 0.5 * dt * p1, v1 + 0.5 * dt * p2,
-                            x2 + 0.5 * dt * p3, v2 + 0.5 * dt * p4, xin, vin, vrd, coeff, mode)
+                            x2 + 0.5 * dt * p3, v2 + 0.5 * dt * p4, xin, vin, vrd, rb, rs, coeff, mode)
     r1, r2, r3, r4 = _deriv(car, cfg, x1 + 0.5 * dt * q1, v1 + 0.5 * dt * q2,
-                            x2 + 0.5 * dt * q3, v2 + 0.5 * dt * q4, xin, vin, vrd, coeff, mode)
-    xin, vin, vrd = _inputs(cfg, hx, hd, st, k, kk, th1)
+                            x2 + 0.5 * dt * q3, v2 + 0.5 * dt * q4, xin, vin, vrd, rb, rs, coeff, mode)
+    xin, vin, vrd, rb, rs = _inputs(cfg, hx, hd, st, k, kk, th1)
     s1, s2, s3, s4 = _deriv(car, cfg, x1 + dt * r1, v1 + dt * r2, x2 + dt * r3, v2 + dt * r4,
-                            xin, vin, vrd, coeff, mode)
+                            xin, vin, vrd, rb, rs, coeff, mode)
     x1 = x1 + dt / 6.0 * (p1 + 2.0 * (q1 + r1) + s1)
     v1 = v1 + dt / 6.0 * (p2 + 2.0 * (q2 + r2) + s2)
     x2 = x2 + dt / 6.0 * (p3 + 2.0 * (q3 + r3) + s3)
     v2 = v2 + dt / 6.0 * (p4 + 2.0 * (q4 + r4) + s4)
     X[0], X[1], X[2], X[3] = x1, v1, x2, v2
-    d1[0], d1[1], d1[2], d1[3] = _deriv(car, cfg, x1, v1, x2, v2, xin, vin, vrd, coeff, mode)
+    d1[0], d1[1], d1[2], d1[3] = _deriv(car, cfg, x1, v1, x2, v2, xin, vin, vrd, rb, rs, coeff, mode)
+
+
+@_step_jit
+def _rk4_lead(car, cfg, X, hx, hd, st, k, kk, th0, th1, coeff, mode, d0, d1):
+    """_rk4 with the phase lead's filter states integrated alongside (every stage fresh)."""
+    h = cfg[4]
+    dt = (th1 - th0) * h
+    x1, v1, x2, v2, z1, z2 = X[0], X[1], X[2], X[3], X[Z1], X[Z2]
+    xin, vin, u, rb, rs = _inputs(cfg, hx, hd, st, k, kk, th0)
+    vrd, pz1, pz2 = _lead(cfg, u, v1, v2, z1, z2)
+    p1, p2, p3, p4 = _deriv(car, cfg, x1, v1, x2, v2, xin, vin, vrd, rb, rs, coeff, mode)
+    d0[0], d0[1], d0[2], d0[3], d0[Z1], d0[Z2] = p1, p2, p3, p4, pz1, pz2
+    if dt > 0.0:
+        thm = 0.5 * (th0 + th1)
+        xin, vin, u, rb, rs = _inputs(cfg, hx, hd, st, k, kk, thm)
+        a1, a2, a3, a4 = x1 + 0.5 * dt * p1, v1 + 0.5 * dt * p2, x2 + 0.5 * dt * p3, v2 + 0.5 * dt * p4
+        vrd, qz1, qz2 = _lead(cfg, u, a2, a4, z1 + 0.5 * dt * pz1, z2 + 0.5 * dt * pz2)
+        q1, q2, q3, q4 = _deriv(car, cfg, a1, a2, a3, a4, xin, vin, vrd, rb, rs, coeff, mode)
+        a1, a2, a3, a4 = x1 + 0.5 * dt * q1, v1 + 0.5 * dt * q2, x2 + 0.5 * dt * q3, v2 + 0.5 * dt * q4
+        vrd, rz1, rz2 = _lead(cfg, u, a2, a4, z1 + 0.5 * dt * qz1, z2 + 0.5 * dt * qz2)
+        r1, r2, r3, r4 = _deriv(car, cfg, a1, a2, a3, a4, xin, vin, vrd, rb, rs, coeff, mode)
+        xin, vin, u, rb, rs = _inputs(cfg, hx, hd, st, k, kk, th1)
+        a1, a2, a3, a4 = x1 + dt * r1, v1 + dt * r2, x2 + dt * r3, v2 + dt * r4
+        vrd, sz1, sz2 = _lead(cfg, u, a2, a4, z1 + dt * rz1, z2 + dt * rz2)
+        s1, s2, s3, s4 = _deriv(car, cfg, a1, a2, a3, a4, xin, vin, vrd, rb, rs, coeff, mode)
+        x1 = x1 + dt / 6.0 * (p1 + 2.0 * (q1 + r1) + s1)
+        v1 = v1 + dt / 6.0 * (p2 + 2.0 * (q2 + r2) + s2)
+        x2 = x2 + dt / 6.0 * (p3 + 2.0 * (q3 + r3) + s3)
+        v2 = v2 + dt / 6.0 * (p4 + 2.0 * (q4 + r4) + s4)
+        z1 = z1 + dt / 6.0 * (pz1 + 2.0 * (qz1 + rz1) + sz1)
+        z2 = z2 + dt / 6.0 * (pz2 + 2.0 * (qz2 + rz2) + sz2)
+        X[0], X[1], X[2], X[3], X[Z1], X[Z2] = x1, v1, x2, v2, z1, z2
+    vrd, ez1, ez2 = _lead(cfg, u, v1, v2, z1, z2)
+    d1[0], d1[1], d1[2], d1[3] = _deriv(car, cfg, x1, v1, x2, v2, xin, vin, vrd, rb, rs, coeff, mode)
+    d1[Z1], d1[Z2] = ez1, ez2
+    if X.size == LED_WIDTH:
+        _led_columns(cfg, X, d1)
 
 
 @nb.njit(cache=True)
@@ -417,7 +542,11 @@ def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0, d1_coeff):
     # Switching on the current state, with Filippov sliding. With a delay (model paper)
     # the delayed relative velocity has kinks tau after every past switching instant:
     # the step is also split there (the instants are logged in st[EVENTS:]).
+    # With the predictor (no delay left) the law's variables are x2' - e_b and
+    # x2' - x1' - e_s (_shift): the surfaces move with the road's harmonic.
     track = tau_steps > 0.0
+    pred = cfg[COMP] == PREDICT
+    lead = cfg[COMP] == LEAD
     theta = 0.0
     while theta < 1.0:
         th_end = 1.0
@@ -436,19 +565,27 @@ def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0, d1_coeff):
         mode = int(st[0])
         if mode == FREE:
             coeff = cmax if st[1] * st[2] >= 0.0 else cmin
-            for i in range(4):
+            for i in range(X.size):
                 X0[i] = X[i]
             reuse = _take_d1(d1_coeff, coeff, d0, d1)
             _rk4(car, cfg, X, hx, hd, st, k, kk, theta, th_end, coeff, free, d0, d1, reuse)
             d1_coeff = coeff
             vr0 = X0[3] - X0[1]
             vr1 = X[3] - X[1]
+            vb0, vb1 = X0[3], X[3]
+            db0, db1 = d0[3], d1[3]
+            ds0, ds1 = d0[3] - d0[1], d1[3] - d1[1]
+            if pred:
+                eb, es, rb, rs = _shift(cfg, kk, theta)
+                vb0, vr0, db0, ds0 = vb0 - eb, vr0 - es, db0 - rb, ds0 - rs
+                eb, es, rb, rs = _shift(cfg, kk, th_end)
+                vb1, vr1, db1, ds1 = vb1 - eb, vr1 - es, db1 - rb, ds1 - rs
             # A crossing: the end is off the expected side and the sign really changed.
-            cross_b = _sign(X[3]) != st[1] and _sign(X[3]) != _sign(X0[3])
+            cross_b = _sign(vb1) != st[1] and _sign(vb1) != _sign(vb0)
             cross_s = _sign(vr1) != st[2] and _sign(vr1) != _sign(vr0)
             if (not cross_b and not cross_s) or events >= 6:
                 if events >= 6:
-                    st[1] = _sign(X[3])
+                    st[1] = _sign(vb1)
                     st[2] = _sign(vr1)
                 theta = th_end
                 continue
@@ -456,13 +593,13 @@ def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0, d1_coeff):
             sig_b = 2.0
             sig_s = 2.0
             if cross_b:
-                sig_b = _root_hermite(X0[3], d0[3], X[3], d1[3], hs)
+                sig_b = _root_hermite(vb0, db0, vb1, db1, hs)
             if cross_s:
-                sig_s = _root_hermite(vr0, d0[3] - d0[1], vr1, d1[3] - d1[1], hs)
+                sig_s = _root_hermite(vr0, ds0, vr1, ds1, hs)
             surface = SLIDE_BODY if sig_b <= sig_s else SLIDE_STROKE
             sig = min(sig_b, sig_s)
             th_c = theta + sig * (th_end - theta)
-            for i in range(4):
+            for i in range(X.size):
                 X[i] = X0[i]
             # d0 is still the derivative at X0 and theta.
             _rk4(car, cfg, X, hx, hd, st, k, kk, theta, th_c, coeff, free, d0, d1, yes)
@@ -473,26 +610,29 @@ def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0, d1_coeff):
                 st[4] = max(st[4], X[2])
             # Which way do the two sides' vector fields point at the crossing?
             xin, vin = _road(cfg, kk, theta)
+            eb, es, rb, rs = _shift(cfg, kk, theta)
             if tau_steps > 0.0:
                 v1d, v2d = _delayed_vel(hx, hd, st, k, theta, tau_steps, h)
                 vrf = v2d - v1d
+                if lead:
+                    vrf, _, _ = _lead(cfg, vrf, 0.0, 0.0, X[Z1], 0.0)
             else:
-                vrf = X[3] - X[1]
+                vrf = X[3] - X[1] - es
             a1a, a2a = _acc(car, X[0], X[1], X[2], X[3], xin, vin, cmax * vrf)
             a1b, a2b = _acc(car, X[0], X[1], X[2], X[3], xin, vin, cmin * vrf)
             if surface == SLIDE_BODY:
                 side = st[2]
-                ga, gb = a2a, a2b
+                ga, gb = a2a - rb, a2b - rb
             else:
                 side = st[1]
-                ga, gb = a2a - a1a, a2b - a1b
+                ga, gb = a2a - a1a - rs, a2b - a1b - rs
             if ga * side < 0.0 and gb * (-side) < 0.0:
                 st[0] = surface
                 st[3] += 1
                 if surface == SLIDE_BODY:
-                    X[3] = 0.0
+                    X[3] = eb
                 else:
-                    X[1] = X[3]
+                    X[1] = X[3] - es
             elif surface == SLIDE_BODY:
                 st[1] = -st[1]
             else:
@@ -504,31 +644,34 @@ def step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0, d1_coeff):
             theta = th_end
             d1_coeff = np.nan
             xin, vin = _road(cfg, kk, theta)
+            eb, es, rb, rs = _shift(cfg, kk, theta)
             if tau_steps > 0.0:
                 v1d, v2d = _delayed_vel(hx, hd, st, k, theta, tau_steps, h)
                 vrf = v2d - v1d
+                if lead:
+                    vrf, _, _ = _lead(cfg, vrf, 0.0, 0.0, X[Z1], 0.0)
             else:
-                vrf = X[3] - X[1]
+                vrf = X[3] - X[1] - es
             fa, fb = cmax * vrf, cmin * vrf
-            force, feq = _sliding_force(car, X[0], X[1], X[2], X[3], xin, vin, fa, fb, mode)
+            force, feq = _sliding_force(car, X[0], X[1], X[2], X[3], xin, vin, fa, fb, mode, rb, rs)
             if feq != force:
                 # Sliding ends: the side is the one whose force the clip returned.
                 on_a = abs(force - fa) <= abs(force - fb)
                 if mode == SLIDE_BODY:
-                    st[2] = _sign(X[3] - X[1])
+                    st[2] = _sign(X[3] - X[1] - es)
                     st[1] = st[2] if on_a else -st[2]
                 else:
-                    st[1] = _sign(X[3])
+                    st[1] = _sign(X[3] - eb)
                     st[2] = st[1] if on_a else -st[1]
                 st[0] = FREE
                 _record_event(car, cfg, X, hx, hd, st, k, kk, theta,
                               cmax if st[1] * st[2] >= 0.0 else cmin, free, d1, tmp)
             elif mode == SLIDE_BODY:
-                X[3] = 0.0
-                st[2] = _sign(X[3] - X[1])
+                X[3] = eb
+                st[2] = _sign(X[3] - X[1] - es)
             else:
-                X[1] = X[3]
-                st[1] = _sign(X[3])
+                X[1] = X[3] - es
+                st[1] = _sign(X[3] - eb)
     return events, d1_coeff
 
 
@@ -540,7 +683,7 @@ def _init_history(cfg, init_re, init_im, hx, hd, L):
         t = (kidx - L) * h
         c, s = math.cos(w * t), math.sin(w * t)
         slot = kidx % L
-        for i in range(4):
+        for i in range(hx.shape[1]):
             hx[slot, i] = init_re[i] * c - init_im[i] * s
             hd[slot, i] = w * (-init_re[i] * s - init_im[i] * c)
 
@@ -569,22 +712,24 @@ def run_one(car, cfg, init_re, init_im, p_max, p_min, measure_periods, fixed, se
     M = int(cfg[7])
     b, w, h = cfg[6], cfg[5], cfg[4]
     L = hx.shape[0]
+    width = hx.shape[1]
     _init_history(cfg, init_re, init_im, hx, hd, L)
     k = L
     slot = k % L
     X = hx[slot].copy()
     st[0] = FREE
-    st[1] = _sign(X[3])
-    st[2] = _sign(X[3] - X[1])
+    eb, es, _, _ = _shift(cfg, 0, 0.0)
+    st[1] = _sign(X[3] - eb)
+    st[2] = _sign(X[3] - X[1] - es)
     st[3] = 0
     st[4] = -np.inf
     st[HEAD] = 0
     st[TAIL] = 0
     st[LOOK] = 0
-    d0 = np.zeros(4)
-    d1 = np.zeros(4)
+    d0 = np.zeros(LED_WIDTH)
+    d1 = np.zeros(LED_WIDTH)
     work = np.zeros((5, 8))
-    X0 = np.zeros(4)
+    X0 = np.zeros(LED_WIDTH)
     d1_coeff = np.nan
     Xp = X.copy()
     measure_from = p_max - measure_periods if fixed else -1
@@ -628,7 +773,7 @@ def run_one(car, cfg, init_re, init_im, p_max, p_min, measure_periods, fixed, se
                     x2max = max(x2max, _hermite_max(x2_before, v2_before, X[2], X[3], h))
             k += 1
             slot = slot + 1 if slot + 1 < L else 0
-            for i in range(4):
+            for i in range(width):
                 hx[slot, i] = X[i]
                 hd[slot, i] = d1[i]
         p += 1
@@ -700,57 +845,101 @@ def advance(car, cfg, X, hx, hd, k, st, n_steps):
     """Advance a trajectory n_steps from grid index k (state X = hx[k % L]); returns k."""
     M = int(cfg[7])
     L = hx.shape[0]
-    d0 = np.zeros(4)
-    d1 = np.zeros(4)
+    d0 = np.zeros(LED_WIDTH)
+    d1 = np.zeros(LED_WIDTH)
     work = np.zeros((5, 8))
-    X0 = np.zeros(4)
+    X0 = np.zeros(LED_WIDTH)
     d1_coeff = np.nan
     for _ in range(n_steps):
         kk = (k - L) % M
         _, d1_coeff = step(car, cfg, X, hx, hd, k, kk, st, d0, d1, work, X0, d1_coeff)
         k += 1
         slot = k % L
-        for i in range(4):
+        for i in range(hx.shape[1]):
             hx[slot, i] = X[i]
             hd[slot, i] = d1[i]
     return k
 
 
+def map_extra(width):
+    """The map state's entries after the history and the positions, by buffer width.
+
+    Plain: none (the current velocities are the history's last); model paper with the
+    lead: its filter state z1 (z2 is unused); led velocities in the history: the current x1', x2',
+    z1, z2 (the law's history is of the led velocities, the state's velocities are not in it).
+    """
+    return {PLAIN_WIDTH: (), LEAD_WIDTH: (Z1,), LED_WIDTH: (1, 3, Z1, Z2)}[width]
+
+
+@nb.njit(cache=True)
+def _map_columns(hx):
+    if hx.shape[1] == LED_WIDTH:
+        return V1L, V2L, 4
+    if hx.shape[1] == LEAD_WIDTH:
+        return 1, 3, 1
+    return 1, 3, 0
+
+
 @nb.njit(cache=True)
 def _map_state(hx, hd, k, out):
     L = hx.shape[0]
+    c1, c2, n_extra = _map_columns(hx)
     for lag in range(L):
         slot = (k - L + 1 + lag) % L
-        out[4 * lag + 0] = hx[slot, 1]
-        out[4 * lag + 1] = hx[slot, 3]
-        out[4 * lag + 2] = hd[slot, 1]
-        out[4 * lag + 3] = hd[slot, 3]
+        out[4 * lag + 0] = hx[slot, c1]
+        out[4 * lag + 1] = hx[slot, c2]
+        out[4 * lag + 2] = hd[slot, c1]
+        out[4 * lag + 3] = hd[slot, c2]
     out[4 * L] = hx[k % L, 0]
     out[4 * L + 1] = hx[k % L, 2]
+    if n_extra == 1:
+        out[4 * L + 2] = hx[k % L, Z1]
+    elif n_extra == 4:
+        out[4 * L + 2] = hx[k % L, 1]
+        out[4 * L + 3] = hx[k % L, 3]
+        out[4 * L + 4] = hx[k % L, Z1]
+        out[4 * L + 5] = hx[k % L, Z2]
 
 
 @nb.njit(cache=True)
 def _write_map_state(hx, hd, k, z):
     L = hx.shape[0]
+    c1, c2, n_extra = _map_columns(hx)
     for lag in range(L):
         slot = (k - L + 1 + lag) % L
-        hx[slot, 1] = z[4 * lag + 0]
-        hx[slot, 3] = z[4 * lag + 1]
-        hd[slot, 1] = z[4 * lag + 2]
-        hd[slot, 3] = z[4 * lag + 3]
-        hd[slot, 0] = hx[slot, 1]
-        hd[slot, 2] = hx[slot, 3]
+        hx[slot, c1] = z[4 * lag + 0]
+        hx[slot, c2] = z[4 * lag + 1]
+        hd[slot, c1] = z[4 * lag + 2]
+        hd[slot, c2] = z[4 * lag + 3]
+        if n_extra < 4:
+            hd[slot, 0] = hx[slot, 1]
+            hd[slot, 2] = hx[slot, 3]
     hx[k % L, 0] = z[4 * L]
     hx[k % L, 2] = z[4 * L + 1]
+    if n_extra == 1:
+        hx[k % L, Z1] = z[4 * L + 2]
+    elif n_extra == 4:
+        hx[k % L, 1] = z[4 * L + 2]
+        hx[k % L, 3] = z[4 * L + 3]
+        hx[k % L, Z1] = z[4 * L + 4]
+        hx[k % L, Z2] = z[4 * L + 5]
 
 
 @nb.njit(cache=True, inline='always')
-def _keep_sides(hx, k, st):
-    """Free motion: the recorded sides are the current state's; sliding keeps its mode."""
+def _keep_sides(hx, k, st, eb, es):
+    """Free motion: the recorded sides are the current state's (the law's variables, less
+    the predictor's offsets eb, es); sliding keeps its mode."""
     if st[0] == FREE:
         X = hx[k % hx.shape[0]]
-        st[1] = _sign(X[3])
-        st[2] = _sign(X[3] - X[1])
+        st[1] = _sign(X[3] - eb)
+        st[2] = _sign(X[3] - X[1] - es)
+
+
+@nb.njit(cache=True, inline='always')
+def _offsets_at(cfg, hx, k):
+    """The predictor's offsets (e_b, e_s) at grid index k (zero without it)."""
+    eb, es, _, _ = _shift(cfg, (k - hx.shape[0]) % int(cfg[7]), 0.0)
+    return eb, es
 
 
 @nb.njit(cache=True)
@@ -761,12 +950,20 @@ def set_map_state(hx, hd, k, st, z):
     state of the same orbit, so the same mode holds at the section).
     """
     _write_map_state(hx, hd, k, z)
-    _keep_sides(hx, k, st)
+    _keep_sides(hx, k, st, 0.0, 0.0)
+
+
+@nb.njit(cache=True)
+def set_law_map_state(cfg, hx, hd, k, st, z):
+    """set_map_state for the law of cfg (the predictor's sides are of the shifted state)."""
+    _write_map_state(hx, hd, k, z)
+    eb, es = _offsets_at(cfg, hx, k)
+    _keep_sides(hx, k, st, eb, es)
 
 
 @nb.njit(cache=True)
 def map_state(hx, hd, k):
-    out = np.empty(4 * hx.shape[0] + 2)
+    out = np.empty(4 * hx.shape[0] + 2 + _map_columns(hx)[2])
     _map_state(hx, hd, k, out)
     return out
 
@@ -789,7 +986,8 @@ def period_map_images(car, cfg, hx, hd, k, st, zs):
         hdc = hd.copy()
         stc = st.copy()
         _write_map_state(hxc, hdc, k, zs[j])
-        _keep_sides(hxc, k, stc)
+        eb, es = _offsets_at(cfg, hxc, k)
+        _keep_sides(hxc, k, stc, eb, es)
         X = hxc[k % L].copy()
         k_end = advance(car, cfg, X, hxc, hdc, k, stc, M)
         _map_state(hxc, hdc, k_end, out[j])
@@ -815,7 +1013,8 @@ def orbit_margins(car, cfg, hx, hd, k, st):
     for m in range(M):
         X = hxc[kc % L]
         if stc[0] == FREE:
-            margin[m] = min(abs(X[3]), abs(X[3] - X[1])) / (b * w)
+            eb, es, _, _ = _shift(cfg, (kc - L) % M, 0.0)
+            margin[m] = min(abs(X[3] - eb), abs(X[3] - X[1] - es)) / (b * w)
         Xs = X.copy()
         kc = advance(car, cfg, Xs, hxc, hdc, kc, stc, 1)
     return margin

@@ -21,6 +21,29 @@ Both report the maximum of x2 over the window (the paper's measure) and the firs
 amplitude of x2 at the excitation frequency; where the response is not periodic the
 transmissibilities are NaN and a message says so.
 
+A law may carry the controller's delay compensation (DamperLaw.compensation, inactive
+at tau = 0), in its continuous-time limit (numerics/compensation.py):
+
+- **State predictor** (delay model ``force``): the ideal predictor (road known at
+  t - tau, exact model, the forces over [t - tau, t) known) makes the law act on
+  x(t) - e(t), e(t) = Re(E e^(j w t)) the road's error across tau
+  (compensation.predictor_error_phasor), so the system is an ODE: the undelayed law,
+  its switching and its force on the shifted velocities x' - e_v(t), with Filippov
+  sliding on the moving surfaces; no delay is left (the step is not bounded by tau).
+  Idealization: e(t) is that harmonic from t = 0 on, also on a rest start (the
+  controller's estimate has a start-up transient instead). Only the predictor's
+  'force' damper mode is modelled (a held force, the plant of the force delay model);
+  'semi_active' is refused (ParameterError naming 'compensation').
+- **Phase lead** L(s) = (1 + tau s) / (1 + g tau s) = 1/g + (1 - 1/g) / (1 + g tau s),
+  one filter state per led signal, integrated with the car: model ``paper``
+  F = c(s(t)) L[vr(. - tau)](t); ``force`` F = c(s_L) L[vr](t - tau) with
+  s_L = L[x2'](t - tau) L[vr](t - tau) (the law on led velocities, delayed);
+  ``coefficient`` switching on the led delayed velocities, force c vr(t). The filters
+  are at rest on a 'rest' start and in their steady state for the initial harmonic on a
+  'passive' start (or given initial_phasors). The Floquet map's state then also holds
+  the filter states (and, for force and coefficient, the current velocities: the
+  history is of the led ones).
+
 `floquet_multipliers` linearizes the period map of the discretized delayed system about
 the settled periodic response (finite differences over the whole discretized history,
 from a section where the orbit is far from the switching surfaces, the discrete mode kept)
@@ -39,6 +62,7 @@ import numba
 import numpy as np
 
 from skyhook_analysis.numerics import _dde_kernel as kernel
+from skyhook_analysis.numerics.compensation import predictor_error_phasor
 from skyhook_analysis.numerics.models import MODEL_CODES, DamperLaw, validate_frequencies, validate_road_amplitude
 from skyhook_common.errors import ParameterError, require_positive
 from skyhook_common.vehicle import QuarterCarParams
@@ -151,7 +175,7 @@ class DdeResult:
     def final_state(self) -> np.ndarray:
         """(x1, v1, x2, v2) at the end of each run, shape (n, 4)."""
         _, hxs, _, _, ks, ring = self._final
-        return np.array([hxs[i, ks[i] % ring[i]] for i in range(self.freqs_hz.size)])
+        return np.array([hxs[i, ks[i] % ring[i], :4] for i in range(self.freqs_hz.size)])
 
     def as_columns(self) -> dict:
         """Flat columns for CSV output."""
@@ -175,16 +199,35 @@ def car_tuple(params: QuarterCarParams):
     return _Car(params.m1, params.m2, params.k1, params.k2, params.c1)
 
 
+def _require_modelled(law: DamperLaw) -> None:
+    """ParameterError ('compensation') for a compensation these numerics do not model."""
+    comp = law.compensated
+    if comp is not None and comp.kind == 'predictor' and comp.damper_mode != 'force':
+        raise ParameterError('compensation', comp.describe(),
+                             "the DDE numerics model the predictor of the delayed force (delay model "
+                             "'force') with compensation_damper_mode 'force' only, not "
+                             f"{comp.damper_mode!r} (a semi-active plant is not the force delay model)")
+
+
+def _delay_left(law: DamperLaw) -> float:
+    """The delay in the equations, s: none for the passive damper or with the predictor."""
+    comp = law.compensated
+    if law.model == 'passive' or (comp is not None and comp.kind == 'predictor'):
+        return 0.0
+    return law.tau_s
+
+
 def _configs(params, law, freqs, b, options):
     """Per-frequency configuration rows for the kernel."""
     n = freqs.size
     periods = 1.0 / freqs
     h_max = options.max_step_s
-    if law.model != 'passive' and law.tau_s > 0.0:
-        h_max = min(h_max, law.tau_s)
+    delay = _delay_left(law)
+    if delay > 0.0:
+        h_max = min(h_max, delay)
     steps = np.maximum(options.min_steps_per_period, np.ceil(periods / h_max - 1e-9)).astype(int)
     h = periods / steps
-    tau_steps = np.zeros(n) if law.model == 'passive' else law.tau_s / h
+    tau_steps = delay / h
     ring = np.floor(tau_steps).astype(int) + 3
     width = kernel.TABLE + 2 * (2 * int(steps.max()) + 1)
     cfg = np.zeros((n, width))
@@ -198,6 +241,16 @@ def _configs(params, law, freqs, b, options):
     cfg[:, 7] = steps
     cfg[:, 8] = law.passive_coefficient(params) if law.model == 'passive' else 0.0
     cfg[:, 9] = ring
+    comp = law.compensated
+    if comp is not None and comp.kind == 'predictor':
+        cfg[:, kernel.COMP] = kernel.PREDICT
+        for i, f in enumerate(freqs):
+            e = predictor_error_phasor(params, f, law.tau_s, comp.road, b)
+            cfg[i, kernel.SHIFT:kernel.SHIFT + 4] = e[1].real, e[1].imag, e[3].real, e[3].imag
+    elif comp is not None:
+        cfg[:, kernel.COMP] = kernel.LEAD
+        cfg[:, kernel.LEAD_G] = comp.lead_pole_ratio
+        cfg[:, kernel.LEAD_T] = comp.lead_pole_ratio * law.tau_s
     for i, m in enumerate(steps):
         phase = np.pi * np.arange(2 * m + 1) / m
         cfg[i, kernel.TABLE:kernel.TABLE + 2 * m + 1] = np.cos(phase)
@@ -222,17 +275,46 @@ def _lanes(cost, n_lanes):
     return order.astype(np.int64), starts
 
 
+def _width(law: DamperLaw) -> int:
+    """Columns of the kernel's state and history buffers for the law (see _dde_kernel)."""
+    comp = law.compensated
+    if comp is None or comp.kind != 'phase_lead':
+        return kernel.PLAIN_WIDTH
+    return kernel.LEAD_WIDTH if law.model == 'paper' else kernel.LED_WIDTH
+
+
 def _initial_phasors(params, freqs, b, initial):
     n = freqs.size
-    re = np.zeros((n, 4))
-    im = np.zeros((n, 4))
+    z = np.zeros((n, 4), dtype=complex)
     if initial == 'passive':
         w = 2.0 * math.pi * freqs
         h1, h2 = passive_frequency_response(params, freqs, params.c_max)
-        for col, z in ((0, b * h1), (1, 1j * w * b * h1), (2, b * h2), (3, 1j * w * b * h2)):
-            re[:, col] = z.real
-            im[:, col] = z.imag
-    return re, im
+        z = np.stack([b * h1, 1j * w * b * h1, b * h2, 1j * w * b * h2], axis=1)
+    return z
+
+
+def _with_filters(law, freqs, z):
+    """The initial function's phasors with the lead's filters in their steady state for it.
+
+    Zero phasors (the rest start) give filters at rest.
+    """
+    width = _width(law)
+    if width == kernel.PLAIN_WIDTH:
+        return z
+    comp = law.compensated
+    w = 2.0 * math.pi * freqs
+    pole = 1.0 / (1.0 + 1j * w * comp.lead_pole_ratio * law.tau_s)
+    out = np.zeros((freqs.size, width), dtype=complex)
+    out[:, :4] = z
+    if width == kernel.LEAD_WIDTH:
+        out[:, kernel.Z1] = (z[:, 3] - z[:, 1]) * np.exp(-1j * w * law.tau_s) * pole
+    else:
+        out[:, kernel.Z1] = z[:, 1] * pole
+        out[:, kernel.Z2] = z[:, 3] * pole
+        g = comp.lead_pole_ratio
+        out[:, kernel.V1L] = z[:, 1] / g + (1.0 - 1.0 / g) * out[:, kernel.Z1]
+        out[:, kernel.V2L] = z[:, 3] / g + (1.0 - 1.0 / g) * out[:, kernel.Z2]
+    return out
 
 
 def simulate_dde_batch(params: QuarterCarParams, law: DamperLaw, freqs_hz,
@@ -242,7 +324,8 @@ def simulate_dde_batch(params: QuarterCarParams, law: DamperLaw, freqs_hz,
 
     Args:
         params: vehicle parameters.
-        law: delay model and tau, or passive damper.
+        law: delay model and tau, or passive damper, with its compensation if any
+            (see the module docstring).
         freqs_hz: excitation frequencies, Hz (non-empty, > 0).
         road_amplitude_m: road amplitude b, m (> 0).
         options: discretization and protocol (DdeOptions()).
@@ -251,16 +334,19 @@ def simulate_dde_batch(params: QuarterCarParams, law: DamperLaw, freqs_hz,
     Returns:
         DdeResult (transmissibilities, periodicity and settling diagnostics, timing).
     Raises:
-        ParameterError: invalid frequencies, amplitude or options.
+        ParameterError: invalid frequencies, amplitude or options, or a compensation
+            not modelled here ('compensation').
     """
     options = options or DdeOptions()
+    _require_modelled(law)
     freqs = validate_frequencies(freqs_hz)
     b = validate_road_amplitude(road_amplitude_m)
     cfg, steps, h, ring = _configs(params, law, freqs, b, options)
-    re, im = _initial_phasors(params, freqs, b, options.initial)
+    z = _initial_phasors(params, freqs, b, options.initial)
     if initial_phasors is not None:
         z = np.asarray(initial_phasors, dtype=complex).reshape(freqs.size, 4)
-        re, im = np.ascontiguousarray(z.real), np.ascontiguousarray(z.imag)
+    z = _with_filters(law, freqs, z)
+    re, im = np.ascontiguousarray(z.real), np.ascontiguousarray(z.imag)
     n = freqs.size
     fixed = options.protocol == 'paper'
     if fixed:
@@ -273,8 +359,9 @@ def simulate_dde_batch(params: QuarterCarParams, law: DamperLaw, freqs_hz,
                            np.ceil(options.min_duration_s * freqs)).astype(np.int64)
         measure = np.full(n, options.measure_periods, dtype=np.int64)
     lmax = int(ring.max())
-    hxs = np.zeros((n, lmax, 4))
-    hds = np.zeros((n, lmax, 4))
+    width = _width(law)
+    hxs = np.zeros((n, lmax, width))
+    hds = np.zeros((n, lmax, width))
     sts = np.zeros((n, kernel.EVENTS + kernel.EVENT_FIELDS * kernel.EVENT_RING))
     outs = np.zeros((n, 13))
     order, starts = _lanes(p_max * (steps + _PERIOD_OVERHEAD_STEPS), numba.get_num_threads())
@@ -386,7 +473,8 @@ class _PeriodMap:
         self.args = (car, cfg, hx, hd, k, st)
         w = cfg[5]
         L = hx.shape[0]
-        self.scale = np.concatenate([np.tile([w, w, w * w, w * w], L), [1.0, 1.0]]) * b
+        extra = len(kernel.map_extra(hx.shape[1]))
+        self.scale = np.concatenate([np.tile([w, w, w * w, w * w], L), [1.0, 1.0], np.full(extra, w)]) * b
         self.eps = relative_eps
 
     def images(self, zs):
@@ -508,7 +596,7 @@ def _floquet_at(params, law, freqs, b, base, n_keep, relative_eps, newton_iterat
     messages = []
     for i in np.flatnonzero(~skip):
         cfg, hx, hd, st, k = finals[i]
-        dims[i] = 4 * hx.shape[0] + 2
+        dims[i] = 4 * hx.shape[0] + 2 + len(kernel.map_extra(hx.shape[1]))
         steps[i] = cfg[4]
         k = _section(car, cfg, hx, hd, k, st)
         pmap = _PeriodMap(car, cfg, hx, hd, k, st, b, relative_eps)
@@ -531,7 +619,7 @@ def _floquet_at(params, law, freqs, b, base, n_keep, relative_eps, newton_iterat
                 z = z + _newton_step(pmap, z, image, defect) * pmap.scale
             except np.linalg.LinAlgError:
                 break
-            kernel.set_map_state(hx, hd, k, st, z)
+            kernel.set_law_map_state(cfg, hx, hd, k, st, z)
         if not found[i]:
             source[i] = 'none'
             messages.append(f'{freqs[i]:g} Hz: no periodic orbit found (simulation and '
@@ -562,7 +650,8 @@ def floquet_multipliers(params: QuarterCarParams, law: DamperLaw, freqs_hz,
     point of the period farthest from the switching surfaces, so that no
     finite-difference perturbation starts on the wrong side of one; its Jacobian
     (finite differences) gives the multipliers. With half_step, the same again at h/2:
-    max_modulus_half_step and converged.
+    max_modulus_half_step and converged. A compensated law's map also carries the lead's
+    filter states; with the predictor it is the delay-free map of the shifted law.
 
     Args:
         params, law, freqs_hz, road_amplitude_m: as simulate_dde_batch.

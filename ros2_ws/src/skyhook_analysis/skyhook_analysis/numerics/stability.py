@@ -10,6 +10,12 @@ Each verdict states three answers, each from its own method:
   system): 'periodic', 'bounded' (not periodic, but bounded) or 'growing', with its
   first-harmonic transmissibility where it is periodic.
 
+A law may carry the controller's delay compensation (`compensation=`, a
+skyhook_controller.compensation.CompensationConfig: the predictor with delay model
+'force', the phase lead with every delay model): the averaging is given the law with it,
+and the Floquet and from-rest verdicts are those of the compensated delayed system
+(numerics/dde.py, which states how each compensator is modelled in continuous time).
+
 A locally stable orbit need not attract the rest start (its basin may not hold it), so
 the last two can differ and both are stated. The orbit Floquet linearizes is the one
 the rest start settles onto when it settles (then a multiplier outside the unit circle
@@ -29,6 +35,7 @@ from skyhook_analysis.numerics.dde import DdeOptions, floquet_multipliers
 from skyhook_analysis.numerics.models import DELAY_MODELS, DamperLaw, validate_frequencies, validate_road_amplitude
 from skyhook_common.errors import ParameterError, require_non_negative, require_positive
 from skyhook_common.vehicle import QuarterCarParams
+from skyhook_controller.compensation import CompensationConfig
 
 OUTCOMES = ('periodic', 'bounded', 'growing')
 #: A response that is not periodic is 'growing' once its state exceeds this many times
@@ -61,6 +68,7 @@ class StabilityVerdicts:
     """Verdicts over a batch of points (arrays of one shape: (n,) or (n_tau, n_freq))."""
 
     model: str
+    compensation: str
     tau_s: np.ndarray
     freq_hz: np.ndarray
     road_amplitude_m: float
@@ -109,7 +117,8 @@ class StabilityVerdicts:
             return x if math.isfinite(x) else None
 
         return {
-            'model': self.model, 'tau_s': float(self.tau_s[index]), 'freq_hz': float(self.freq_hz[index]),
+            'model': self.model, **({'compensation': self.compensation} if self.compensation != 'none' else {}),
+            'tau_s': float(self.tau_s[index]), 'freq_hz': float(self.freq_hz[index]),
             'road_amplitude_m': self.road_amplitude_m,
             'averaging': {'max_real_eig_per_s': num(self.averaging_max_real_eig_per_s[index]),
                           'stable': bool(self.averaging_stable[index]),
@@ -159,7 +168,7 @@ def stability_row(params: QuarterCarParams, law: DamperLaw, freqs, b: float,
     The per-point computation of every stability map (stability_map here, the campaign
     runner's stability points): the averaging is continued along the frequencies in the
     given order, the Floquet and from-rest verdicts of a frequency do not depend on the
-    rest of the batch.
+    rest of the batch. The law's compensation, if any, goes to all three.
     """
     avg = solve_steady_state(params, law, freqs, b)
     dde = DdeOptions(**{**options.dde.__dict__, 'max_duration_s': options.from_rest_duration_s,
@@ -192,24 +201,27 @@ def require_delay_model(name: str, value: str) -> str:
     return value
 
 
-def _validate_law(model, tau_s):
-    return DamperLaw(require_delay_model('model', model), require_non_negative('tau_s', tau_s))
+def _validate_law(model, tau_s, compensation=None):
+    return DamperLaw(require_delay_model('model', model), require_non_negative('tau_s', tau_s),
+                     compensation=compensation)
 
 
 def stability_point(params: QuarterCarParams, model: str, tau_s: float, freq_hz: float,
-                    road_amplitude_m: float = 0.01, options: StabilityOptions | None = None) -> dict:
+                    road_amplitude_m: float = 0.01, options: StabilityOptions | None = None,
+                    compensation: CompensationConfig | None = None) -> dict:
     """The three verdicts at one (tau, f): the nested dict of StabilityVerdicts.point.
 
     Raises:
-        ParameterError: bad model, tau, frequency or amplitude.
+        ParameterError: bad model, tau, frequency, amplitude or compensation.
     """
-    verdicts = stability_map(params, model, [tau_s], [freq_hz], road_amplitude_m, options)
+    verdicts = stability_map(params, model, [tau_s], [freq_hz], road_amplitude_m, options,
+                             compensation=compensation)
     return {**verdicts.point((0, 0)), 'messages': verdicts.messages}
 
 
 def stability_map(params: QuarterCarParams, model: str, taus_s, freqs_hz,
                   road_amplitude_m: float = 0.01, options: StabilityOptions | None = None,
-                  progress=None) -> StabilityVerdicts:
+                  progress=None, compensation: CompensationConfig | None = None) -> StabilityVerdicts:
     """The three verdicts over the (tau, f) grid: arrays of shape (n_tau, n_freq).
 
     Each delay's frequencies run as one batch (in parallel, see simulate_dde_batch).
@@ -222,14 +234,17 @@ def stability_map(params: QuarterCarParams, model: str, taus_s, freqs_hz,
         road_amplitude_m: road amplitude b, m (> 0).
         options: StabilityOptions().
         progress: optional callable(done, total, tau_s) after each delay.
+        compensation: the controller's delay compensation (None: the plain law; inactive
+            at tau = 0).
     Raises:
-        ParameterError: bad model, delays, frequencies or amplitude.
+        ParameterError: bad model, delays, frequencies or amplitude, or a compensation
+            the delay model does not allow or the numerics do not model.
     """
     options = options or StabilityOptions()
     taus = np.atleast_1d(np.asarray(taus_s, dtype=float))
     if taus.ndim != 1 or taus.size == 0:
         raise ParameterError('tau_s', list(np.ravel(taus)), 'must be a non-empty list of delays >= 0 s')
-    laws = [_validate_law(model, tau) for tau in taus]
+    laws = [_validate_law(model, tau, compensation) for tau in taus]
     freqs = validate_frequencies(freqs_hz, 'freq_hz')
     b = validate_road_amplitude(road_amplitude_m)
     rows = []
@@ -242,4 +257,6 @@ def stability_map(params: QuarterCarParams, model: str, taus_s, freqs_hz,
             progress(j + 1, taus.size, float(taus[j]))
     cols = {name: np.stack([r[name] for r in rows]) for name in rows[0]}
     tt, ff = np.meshgrid(taus, freqs, indexing='ij')
-    return StabilityVerdicts(model=model, tau_s=tt, freq_hz=ff, road_amplitude_m=b, messages=messages, **cols)
+    described = laws[0].compensation.describe() if laws[0].compensation is not None else 'none'
+    return StabilityVerdicts(model=model, compensation=described, tau_s=tt, freq_hz=ff, road_amplitude_m=b,
+                             messages=messages, **cols)
