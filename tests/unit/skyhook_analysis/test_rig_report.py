@@ -10,7 +10,6 @@ import pytest
 from skyhook_analysis.live.analyzer import AnalysisSettings, DelayMeter, LiveAnalyzer
 from skyhook_analysis.report.rig_configuration import Predictions, RigConfiguration
 from skyhook_analysis.report.rig_report import run_warnings, write_report
-from skyhook_common.errors import ParameterError
 from skyhook_common.vehicle import QuarterCarParams
 from skyhook_plant.road import profile_from_parameters
 
@@ -180,8 +179,8 @@ def test_a_compensated_run_is_predicted_with_its_compensation_or_not_at_all():
     plain = predict_transmissibility(config.vehicle, 'force', 0.02, [12.5])
     assert predicted == compensated.transmissibility[0]
     assert abs(predicted / plain.transmissibility[0] - 1.0) > 0.5     # 20 ms: the plain law hops at 12.5 Hz
-    with pytest.raises(ParameterError, match="'compensation'.*not modelled by the DDE"):
-        offline_numerics(config, [1.25], 0.01)
+    dde = offline_numerics(config, [1.2], 0.01)
+    assert dde.transmissibility_h1[0] == pytest.approx(4.084, rel=2e-3)     # the replica's 4.087 at 1.2 Hz
     semi_active = RigConfiguration({'plant': {**PLANT, 'damper_mode': 'semi_active'}, 'road': ROAD,
                                     'controller': controller})
     assert configuration_problem(semi_active) is None
