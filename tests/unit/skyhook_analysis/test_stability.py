@@ -101,6 +101,23 @@ def test_cli_table_names_the_three_verdicts(capsys):
     assert 'averaging' in out and 'Floquet' in out and 'from rest   periodic' in out
 
 
+def test_cli_compensation_is_the_librarys_compensated_verdict(capsys):
+    from skyhook_controller.compensation import CompensationConfig
+    argv = ['--model', 'force', '--tau-s', '0.03', '--freq-hz', '11', '--compensation', 'predictor',
+            '--compensation-road', 'held', '--from-rest-duration-s', '20']
+    code, out, _ = _run_cli(capsys, [*argv, '--json'])
+    assert code == 0
+    got = json.loads(out)
+    options = StabilityOptions(from_rest_duration_s=20.0)
+    compensated = stability_point(PAPER, 'force', 0.03, 11.0, options=options,
+                                  compensation=CompensationConfig('predictor', road='held'))
+    plain = stability_point(PAPER, 'force', 0.03, 11.0, options=options)
+    assert got == json.loads(json.dumps(compensated)) and got['compensation'].startswith('predictor(road=held')
+    assert got['floquet']['stable'] and not plain['floquet']['stable']      # 30 ms: the plain loop hops
+    code, out, _ = _run_cli(capsys, argv)
+    assert code == 0 and 'compensation predictor(road=held' in out.splitlines()[0]
+
+
 def test_cli_map_writes_the_csv_and_the_figure(capsys, tmp_path):
     code, out, err = _run_cli(capsys, ['--map', '--tau-s-range', '0', '0.01', '2', '--freq-hz-range', '2', '6', '2',
                                        '--out', str(tmp_path)])
@@ -118,6 +135,9 @@ def test_cli_map_writes_the_csv_and_the_figure(capsys, tmp_path):
     (['--freq-hz', '0'], 'freq_hz'),
     (['--tau-s', 'abc'], '--tau-s'),
     (['--map', '--freq-hz-range', '5', '1', '3'], 'freq_hz_range'),
+    (['--compensation', 'bogus'], 'compensation'),
+    (['--model', 'paper', '--compensation', 'predictor'], 'compensation'),
+    (['--compensation', 'phase_lead', '--phase-lead-pole-ratio', '2'], 'phase_lead_pole_ratio'),
 ])
 def test_cli_bad_arguments_are_one_line_and_exit_2(capsys, argv, name):
     code, out, err = _run_cli(capsys, argv)

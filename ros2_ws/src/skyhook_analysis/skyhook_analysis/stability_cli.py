@@ -2,6 +2,7 @@
 
     skyhook-stability --model paper --tau-s 0.075 --freq-hz 10.6 [--json]
     skyhook-stability --map --tau-s-range 0 0.2 9 --freq-hz-range 1 20 12 --out out/stability
+    skyhook-stability --model force --compensation predictor --compensation-road held --tau-s 0.05 --freq-hz 11
 
 One point prints a short table (or, with --json, one JSON object: averaging, floquet,
 from_rest, see numerics/stability.py). --map writes stability_map.csv and
@@ -31,6 +32,7 @@ from skyhook_analysis.numerics.stability import (
 from skyhook_common.command_line import OneLineParser
 from skyhook_common.errors import EXIT_BAD_PARAMETER, ParameterError, require_non_negative, require_positive
 from skyhook_common.vehicle import QuarterCarParams
+from skyhook_controller.compensation import CompensationConfig
 
 PROG = 'skyhook-stability'
 
@@ -45,6 +47,10 @@ def build_parser() -> OneLineParser:
                         help='largest step h of the delayed numerics, s (default 1e-3; Floquet also at h/2)')
     parser.add_argument('--from-rest-duration-s', type=float, default=StabilityOptions.from_rest_duration_s,
                         help='longest simulation from rest, s (default 300)')
+    parser.add_argument('--compensation', default='none',
+                        help="the controller's delay compensation: none, predictor (model force) or phase_lead")
+    parser.add_argument('--compensation-road', default='zero', help="the predictor's road: zero or held")
+    parser.add_argument('--phase-lead-pole-ratio', type=float, default=0.1, help="the phase lead's g, in (0, 1]")
     parser.add_argument('--json', action='store_true', help='one point: print one JSON object')
     parser.add_argument('--map', action='store_true', help='a (tau, f) map instead of one point')
     parser.add_argument('--tau-s-range', nargs=3, metavar=('START', 'STOP', 'N'), default=['0', '0.2', '9'],
@@ -79,6 +85,13 @@ def _options(args) -> StabilityOptions:
     return StabilityOptions(dde=dde, from_rest_duration_s=args.from_rest_duration_s)
 
 
+def _compensation(args) -> CompensationConfig | None:
+    """The compensation the arguments ask for (None: none), checked as the controller checks it."""
+    config = CompensationConfig(kind=args.compensation, road=args.compensation_road,
+                                lead_pole_ratio=args.phase_lead_pole_ratio)
+    return config if config.enabled else None
+
+
 def _fmt(x, spec='.4g'):
     return 'n/a' if x is None else format(x, spec)
 
@@ -86,7 +99,8 @@ def _fmt(x, spec='.4g'):
 def _table(v) -> str:
     a, f, r = v['averaging'], v['floquet'], v['from_rest']
     lines = [
-        f"{v['model']} model, tau = {v['tau_s']:g} s, f = {v['freq_hz']:g} Hz, b = {v['road_amplitude_m']:g} m",
+        f"{v['model']} model, tau = {v['tau_s']:g} s, f = {v['freq_hz']:g} Hz, b = {v['road_amplitude_m']:g} m"
+        + (f", compensation {v['compensation']}" if 'compensation' in v else ''),
         f"  averaging   largest real part {_fmt(a['max_real_eig_per_s'])} 1/s: "
         f"{'stable' if a['stable'] else 'unstable'}{'' if a['converged'] else ' (not converged)'}",
         f"  Floquet     max |mu| {_fmt(f['max_modulus'])} at h, {_fmt(f['max_modulus_half_step'])} at h/2: "
@@ -147,7 +161,9 @@ def plot_map(params, verdicts, path):
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=8, loc='upper right')
     axes[0].set_ylabel('excitation frequency (Hz)')
-    fig.suptitle(f'Stability, delay model {verdicts.model}, b = {verdicts.road_amplitude_m:g} m', fontsize=10)
+    compensated = f', compensation {verdicts.compensation}' if verdicts.compensation != 'none' else ''
+    fig.suptitle(f'Stability, delay model {verdicts.model}{compensated}, b = {verdicts.road_amplitude_m:g} m',
+                 fontsize=10)
     fig.text(0.5, 0.01, plots.params_text(params), ha='center', fontsize=7, color='0.3')
     fig.tight_layout(rect=(0, 0.03, 1, 1))
     plots.save(fig, path)
@@ -160,9 +176,11 @@ def _run_map(params, args, options):
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    print(f'{PROG}: {taus.size} x {freqs.size} points, {args.model} model', file=sys.stderr, flush=True)
+    compensation = _compensation(args)
+    print(f'{PROG}: {taus.size} x {freqs.size} points, {args.model} model'
+          + (f', compensation {compensation.describe()}' if compensation else ''), file=sys.stderr, flush=True)
     verdicts = stability_map(params, args.model, taus, freqs, args.road_amplitude_m, options,
-                             progress=_progress(start))
+                             progress=_progress(start), compensation=compensation)
     write_csv(out / 'stability_map.csv', verdicts.as_columns())
     plot_map(params, verdicts, out / 'stability_map.png')
     n_wrong = int(np.sum(verdicts.averaging_wrong))
@@ -188,7 +206,8 @@ def main(argv=None) -> int:
         if args.map:
             _run_map(params, args, options)
             return 0
-        verdict = stability_point(params, args.model, args.tau_s, args.freq_hz, args.road_amplitude_m, options)
+        verdict = stability_point(params, args.model, args.tau_s, args.freq_hz, args.road_amplitude_m, options,
+                                  compensation=_compensation(args))
     except ParameterError as err:
         print(f'{PROG}: error: {err}', file=sys.stderr)
         return EXIT_BAD_PARAMETER
