@@ -58,6 +58,9 @@ def run_with_frozen_recorder(logs, observer_max_lag_s: float):
             if observer_max_lag_s > 0.0:
                 time.sleep(FROZEN_S)
             else:
+                # under load the probe's /clock reader may match after its progress reader: the
+                # first clock it has is at or after the stop, which only makes the wait longer
+                assert probe.wait_for(lambda: probe.messages[CLOCK], 60.0), rig.tail()
                 frozen_at_ns = stamp_to_ns(probe.messages[CLOCK][-1].clock)
                 assert probe.wait_for(lambda: stamp_to_ns(probe.messages[CLOCK][-1].clock)
                                       > frozen_at_ns + OVERRUN_S * 1e9, 120.0), rig.tail()

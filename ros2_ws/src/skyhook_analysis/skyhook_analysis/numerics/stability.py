@@ -65,10 +65,12 @@ class StabilityOptions:
 
 @dataclass
 class StabilityVerdicts:
-    """Verdicts over a batch of points (arrays of one shape: (n,) or (n_tau, n_freq))."""
+    """Verdicts over a batch of points (arrays of one shape: (n,) or (n_tau, n_freq)).
+
+    `compensation` describes the law's delay compensation ('none' for the plain law).
+    """
 
     model: str
-    compensation: str
     tau_s: np.ndarray
     freq_hz: np.ndarray
     road_amplitude_m: float
@@ -83,6 +85,7 @@ class StabilityVerdicts:
     from_rest_outcome: np.ndarray
     from_rest_transmissibility_h1: np.ndarray
     messages: list = field(default_factory=list)
+    compensation: str = 'none'
 
     @property
     def floquet_stable(self) -> np.ndarray:
