@@ -104,6 +104,29 @@ def test_a_decimated_clock_tells_the_road_where_the_plant_waits_so_the_road_can_
     assert rig.clocks == [7 * H_NS] and loop.counts['road_underruns'] == 1
 
 
+class RoadAfterServiceRig(ScriptedRig):
+    """A road that sends its next samples only once the plant has answered a service request
+    (the analysis asks for the plant's parameters before it lets the road go on)."""
+
+    def __init__(self, loop_road, more_ns):
+        super().__init__()
+        self.road, self.more_ns, self.answered = loop_road, more_ns, 0
+
+    def housekeeping(self):
+        self.answered += 1
+        if self.answered == 3:
+            for t_ns in self.more_ns:
+                self.road.append(t_ns, 0.0, 0.0)
+
+
+def test_a_plant_waiting_for_the_road_still_answers_its_services():
+    loop = make_loop(ScriptedRig(), steps=4, road_timeout_s=2.0)
+    rig = RoadAfterServiceRig(loop.road, [k * H_NS for k in range(7, 12)])
+    loop._transport = rig
+    assert loop.run(10 * H_NS) == 0 and loop.end_reason == 'duration reached', loop.end_reason
+    assert rig.answered >= 3 and loop.counts['road_underruns'] == 1
+
+
 def test_stale_repeated_and_future_commands_are_told_apart():
     def answer(t_ns, state):
         replies = [(t_ns + H_NS, 1.0, 0.1)]            # from the future: rejected

@@ -301,6 +301,9 @@ class PlantLoop:
             transport.take_road(road)
             if road.last_stamp_ns is not None and road.last_stamp_ns >= need_ns:
                 return None
+            # The road may be waiting on an answer of ours: a road that ends its dwells when
+            # measured waits for the analysis' verdicts, and the analysis for our parameters.
+            transport.housekeeping()
             waited = time.monotonic() - started
             if transport.road_source_gone() and waited > 0.5:
                 self.end_reason = 'road ended'
