@@ -21,6 +21,7 @@ from skyhook_analysis.numerics.averaging import solve_steady_state
 from skyhook_analysis.numerics.models import DamperLaw
 from skyhook_common.errors import ParameterError
 from skyhook_common.vehicle import QuarterCarParams
+from skyhook_controller.compensation import CompensationConfig
 from skyhook_plant.quarter_car import passive_transmissibility
 
 #: Laws the averaging method models (the delayed on-off skyhook); others get no prediction.
@@ -117,6 +118,11 @@ class RigConfiguration:
         return 'none' if self.passive else str(self.controller.get('compensation', 'none'))
 
     @property
+    def compensation_config(self) -> CompensationConfig:
+        """The controller's delay compensation with its settings (kind 'none' for a passive rig)."""
+        return CompensationConfig() if self.passive else CompensationConfig.from_parameters(self.controller)
+
+    @property
     def damper_law(self) -> DamperLaw:
         """The law the continuous-time references model: delay model, effective tau, compensation.
 
@@ -125,9 +131,7 @@ class RigConfiguration:
         """
         if self.passive:
             return DamperLaw(model='passive', passive_zeta=self.passive_zeta)
-        from skyhook_controller.compensation import CompensationConfig
-        return DamperLaw(model=self.delay_model, tau_s=self.effective_tau_s,
-                         compensation=CompensationConfig.from_parameters(self.controller))
+        return DamperLaw(model=self.delay_model, tau_s=self.effective_tau_s, compensation=self.compensation_config)
 
     @property
     def tau_s(self) -> float:
@@ -158,8 +162,7 @@ class RigConfiguration:
             return f'passive damper, zeta = {self.passive_zeta:g}'
         compensated = ''
         if self.compensation != 'none':
-            from skyhook_controller.compensation import CompensationConfig
-            compensated = f', compensation {CompensationConfig.from_parameters(self.controller).describe()}'
+            compensated = f', compensation {self.compensation_config.describe()}'
         return (f'{self.delay_model} delay model, tau = {self.effective_tau_s:g} s (configured {self.tau_s:g} s), '
                 f'law {self.law}{compensated}')
 

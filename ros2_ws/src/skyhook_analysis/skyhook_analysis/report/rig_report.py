@@ -390,8 +390,7 @@ def _configuration_lines(config: RigConfiguration, delay) -> list[str]:
              f'passive reference zeta = {config.passive_zeta:g}.']
     if not config.passive:
         c = config.controller
-        from skyhook_controller.compensation import CompensationConfig
-        compensation = CompensationConfig.from_parameters(c)
+        compensation = config.compensation_config
         unmatched = ('n/a (a compensated command carries the predicted or led relative velocity, which no '
                      'measured state has).' if compensation.enabled else 'n/a (no commands matched).')
         lines += ['', f'Controller: law `{config.law}`, delay_applies_to `{c.get("delay_applies_to")}`, '
