@@ -13,12 +13,15 @@ ratio of the medians and as the median of each interleaved pair's ratio, which c
 the slow drifts of a shared machine) and what the recorder and the analysis counted.
 
     source scripts/env.sh && python benchmarks/bench_rig.py [--steps 20000] [--repeats 3] [--split] [--udp] [--cpu]
-        [--clock-every-n N [--road-sample-period-s S]] [--live-view]
+        [--clock-every-n N [--road-sample-period-s S]] [--observer-nice N] [--no-signals] [--live-view]
 
 --split adds, in each round, the loop with the recorder alone and with the analysis alone;
 --udp the full rig with the recorder and the analysis on UDPv4 (the launcher's
 --observer-transport udp); --clock-every-n the full rig with /clock decimated (and the road
-sampled coarser, --road-sample-period-s); --live-view the closed loop and the full rig each
+sampled coarser, --road-sample-period-s); --observer-nice the full rig with the observers'
+threads at that nice value (they yield the cores to the loop); --no-signals the full rig
+with the plant sending no /plant/signals (the most that taking it off the per-step path
+could gain); --live-view the closed loop and the full rig each
 with the Foxglove live view beside them and a WebSocket client (tests/live_view_client)
 subscribed to every rig topic, each against the same rig without it in its round; --cpu
 samples every node's threads and prints, per variant, the CPU time each process spends per
@@ -105,7 +108,7 @@ class LiveView:
 def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'default',
             sampler: ThreadCpuSampler | None = None, clock_every_n: int = 1,
             road_sample_period_s: float = 0.001, rt_priority: int = 0, rt_threads: str = 'loop',
-            live_view: bool = False) -> dict:
+            live_view: bool = False, observer_nice: int = 0, publish_signals: bool = True) -> dict:
     """Run the loop with the given observers for `steps` steps; the plant's summary plus counts.
 
     `rt_priority`, `rt_threads`: the loop nodes' (road, plant, controller) SCHED_FIFO
@@ -113,6 +116,9 @@ def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'def
     With the recorder, 'bag' says whether the bag holds every message of every per-step
     topic. With `live_view`, the live view node (not counted among the readers) and a
     client of it run beside the rig, and 'live_view' says what the client decoded.
+    `observer_nice`: the recorder's and the analysis' nice value (every thread; 0 = as started).
+    `publish_signals` False: the plant sends no /plant/signals (what taking it off the per-step
+    path could gain at most; the analysis then measures no ride metrics).
 
     With a sampler, every node process is watched and the result has 'cpu_us_per_step':
     {process: {thread class: CPU us per step}} over CPU_WINDOW of the plant's life.
@@ -161,9 +167,14 @@ def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'def
                      **rt, **readers['road']}),
         NodeProcess('skyhook_plant', 'plant_node', logs / 'plant.log',
                     {'duration_s': duration_s, 'damper_mode': 'force', 'summary_file': str(summary),
-                     'clock_every_n': clock_every_n, **rt, **readers['plant']}),
+                     'clock_every_n': clock_every_n, **rt, **readers['plant'],
+                     **({} if publish_signals else {'publish_signals': False, 'min_signals_subscribers': 0})}),
     ]
     plant = procs[-1]
+    for proc in (recorder, analysis) if observer_nice else ():
+        if proc is not None:
+            for tid in os.listdir(f'/proc/{proc.process.pid}/task'):
+                os.setpriority(os.PRIO_PROCESS, int(tid), observer_nice)
     for proc in procs if sampler is not None else ():
         sampler.watch(proc.executable, proc.process.pid)
     if view is not None and sampler is not None:
@@ -262,6 +273,10 @@ def main() -> int:
                              'at normal priority)')
     parser.add_argument('--rt-threads', choices=('loop', 'process'), default='loop',
                         help='with --rt-priority: the loop threads only, or every thread of the loop nodes')
+    parser.add_argument('--observer-nice', type=int, default=0, metavar='N',
+                        help='also run the full rig with the recorder and the analysis at nice N')
+    parser.add_argument('--no-signals', action='store_true',
+                        help='also run the full rig with the plant sending no /plant/signals')
     parser.add_argument('--live-view', action='store_true',
                         help='also run the closed loop and the full rig with the Foxglove live view and a client')
     parser.add_argument('--cpu', action='store_true',
@@ -280,6 +295,11 @@ def main() -> int:
             f', road every {args.road_sample_period_s * 1e3:g} ms' if args.road_sample_period_s != 0.001 else '')
         variants[name] = (OBSERVERS, 'default', {'clock_every_n': args.clock_every_n,
                                                  'road_sample_period_s': args.road_sample_period_s})
+    if args.observer_nice:
+        variants[f'full rig, observers at nice {args.observer_nice}'] = (OBSERVERS, 'default',
+                                                                        {'observer_nice': args.observer_nice})
+    if args.no_signals:
+        variants['full rig, no /plant/signals'] = (OBSERVERS, 'default', {'publish_signals': False})
     if args.live_view:
         live_view_client()
         variants['closed loop + live view'] = ((), 'default', {'live_view': True})
