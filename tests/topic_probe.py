@@ -100,6 +100,17 @@ class TopicProbe:
         self.close()
 
 
+def has_taken(diagnostics, name: str, *keys: str) -> bool:
+    """The newest diagnostics of node status `name` count more than 0 at each of `keys`: the
+    node has taken messages there (its readers have matched their writers, not only the
+    writers the readers)."""
+    try:
+        _, values = last_status(diagnostics, name)
+    except AssertionError:
+        return False
+    return all(int(values.get(key, 0)) > 0 for key in keys)
+
+
 def last_status(diagnostics, name: str = 'skyhook_plant: plant'):
     """(status, {key: value}) of the newest DiagnosticStatus called `name` in received arrays."""
     for array in reversed(diagnostics):

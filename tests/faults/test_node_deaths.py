@@ -5,12 +5,13 @@ import time
 
 import numpy as np
 import pytest
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rig_fixture import Rig, plant_summary
 from sensor_msgs.msg import JointState
 from topic_probe import TopicProbe
 
 from skyhook_bringup.node_processes import NodeProcess, wait_all
+from skyhook_common.errors import EXIT_SECOND_PUBLISHER
 from skyhook_common.stamps import stamp_to_ns
 from skyhook_common.topics import DAMPER_COMMAND, DIAGNOSTICS, PLANT_SIGNALS, PLANT_STATE, SIGNAL_NAMES
 
@@ -71,7 +72,8 @@ def test_plant_killed_the_controller_notices_and_exits_cleanly(tmp_path):
 
 
 def test_two_controllers_at_once_are_reported_not_mixed(tmp_path):
-    """A second controller on /damper/command: the plant uses one answer per state and says so.
+    """A second controller on /damper/command: the plant uses one answer per state, reports a
+    second publisher (diagnostics ERROR, its closing line) and exits 4 at the end of its run.
 
     The two run different delays (10 and 20 ms), so their answers to a state differ: the
     force the plant applied at each step must be exactly one of them.
@@ -85,16 +87,18 @@ def test_two_controllers_at_once_are_reported_not_mixed(tmp_path):
                   extra_readers={PLANT_STATE: 3, PLANT_SIGNALS: 1}, only=('road', 'plant')).start()
         plant = rig['plant']
 
-        def warned():
-            return any('2 publishers on /damper/command' in status.message
+        def reported():
+            return any(status.level == DiagnosticStatus.ERROR and status.message == 'second publisher on '
+                       '/damper/command' and {kv.key: kv.value for kv in status.values}['command_publishers'] == '2'
                        for array in probe.messages[DIAGNOSTICS] for status in array.status)
-        assert probe.wait_for(warned, 60.0), plant.log_text()[-2000:]
+        assert probe.wait_for(reported, 60.0), plant.log_text()[-2000:]
         assert wait_all([plant], timeout_s=120.0), plant.log_text()[-2000:]
-        assert plant.stop() == 0
+        assert plant.stop() == EXIT_SECOND_PUBLISHER, plant.log_text()[-2000:]
         assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= 8001
                               and len(probe.messages[PLANT_SIGNALS]) >= 8000, 10.0), 'states missing'
     summary = plant_summary(plant.log_text())
     assert summary['steps'] == 8000 and summary['command_timeouts'] == 0
+    assert summary['second_publishers'] == ['/damper/command'] and summary['status'] == EXIT_SECOND_PUBLISHER
     assert summary['stale_commands'] > 0, 'the second answer to each state is counted, not applied'
     answers = {}
     for m in probe.messages[DAMPER_COMMAND]:

@@ -6,12 +6,13 @@ import time
 
 import numpy as np
 import pytest
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rig_fixture import Rig
 from sensor_msgs.msg import JointState
 from topic_probe import TopicProbe, last_status
 
 from skyhook_bringup.node_processes import wait_all
+from skyhook_common.errors import EXIT_SECOND_PUBLISHER
 from skyhook_common.stamps import set_stamp, stamp_to_ns
 from skyhook_common.topics import DAMPER_COMMAND, DIAGNOSTICS, PLANT_STATE, ROAD_PROFILE
 
@@ -75,9 +76,10 @@ def test_bad_commands_are_rejected_and_a_silent_controller_triggers_the_fail_saf
 
 
 def test_bad_road_samples_are_rejected_and_the_run_is_not_disturbed(tmp_path):
+    """Sent beside the road's own, by a second publisher: the plant says so too, and exits 4 at the end."""
     with TopicProbe({PLANT_STATE: JointState, DIAGNOSTICS: DiagnosticArray}) as probe:
         road_pub = probe.publisher(JointState, ROAD_PROFILE)
-        rig = Rig(tmp_path, {'road': {'profile': 'harmonic', 'harmonic.freq_hz': 2.0, 'harmonic.duration_s': 2.0},
+        rig = Rig(tmp_path, {'road': {'profile': 'harmonic', 'harmonic.freq_hz': 2.0, 'harmonic.duration_s': 4.0},
                              'plant': {'damper_mode': 'passive'}}, readers=[PLANT_STATE]).start()
         assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) > 10, 30.0), 'states missing'
         assert probe.wait_for(lambda: road_pub.get_subscription_count() >= 1, 30.0), 'the plant never matched'
@@ -86,15 +88,19 @@ def test_bad_road_samples_are_rejected_and_the_run_is_not_disturbed(tmp_path):
                     joint_state(['body'], 0, position=[0.0], velocity=[0.0]),
                     joint_state(['road'], 1_000_000, position=[0.5], velocity=[0.0])):
             road_pub.publish(bad)
-        assert rig.wait_for_plant(60.0) == 0 and wait_all([rig['road']], timeout_s=30.0), rig.tail()
-        rig.assert_clean_stop()
-        assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= 2001, 5.0), 'states missing'
-        _, values = last_status(probe.messages[DIAGNOSTICS])
+        assert rig.wait_for_plant(60.0) == EXIT_SECOND_PUBLISHER and wait_all([rig['road']], timeout_s=30.0), \
+            rig.tail()
+        assert rig.stop() == {'plant': EXIT_SECOND_PUBLISHER, 'road': 0}, rig.tail()
+        assert probe.wait_for(lambda: len(probe.messages[PLANT_STATE]) >= 4001, 5.0), 'states missing'
+        status, values = last_status(probe.messages[DIAGNOSTICS])
+    assert (status.level, status.message) == (DiagnosticStatus.ERROR, 'second publisher on /road/profile')
+    assert values['second_publishers'] == '/road/profile'
+    assert rig['plant'].log_text().count('second publisher on /road/profile: ') == 1
     assert values['rejected /road/profile not_finite:position'] == '1'
     assert values['rejected /road/profile wrong_length:position'] == '1'
     assert values['rejected /road/profile wrong_names'] == '1'
     assert values['rejected /road/profile stamp_not_increasing'] == '1'
-    assert len(probe.messages[PLANT_STATE]) == 2001
+    assert len(probe.messages[PLANT_STATE]) == 4001
 
 
 class LateMatchingController:

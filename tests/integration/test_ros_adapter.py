@@ -17,8 +17,10 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from skyhook_common import topics
+from skyhook_common.errors import EXIT_SECOND_PUBLISHER
 from skyhook_common.ros import (
     DirectReader,
+    PublisherCheck,
     ServiceResponder,
     decode_joint_state,
     drop_time_source_subscription,
@@ -72,6 +74,68 @@ def test_direct_reader_waits_for_and_takes_raw_and_typed_messages(context):
     assert decode_joint_state(topic_wire(topics.PLANT_STATE), raw) == ((7_000_001, 0.1, 0.2, 0.3, 0.4), None)
     assert reader.take(raw_sub) is None and reader.take(typed_sub) is None
     node.destroy_node()
+
+
+class Lines:
+    """A logger that keeps the error lines."""
+
+    def __init__(self):
+        self.errors = []
+
+    def error(self, text):
+        self.errors.append(text)
+
+
+def test_sequence_numbers_restart_with_a_new_publisher_and_interleave_with_a_second(context):
+    """What the second-publisher check relies on (skyhook_common.publishers): Fast DDS numbers each
+    writer's messages 1, 2, ...; a restarted writer begins at 1 again, and is no second publisher;
+    two writers at once interleave, and the check says so once, naming the resolved topic."""
+    reader_node = rclpy.create_node('adapter_runs', namespace='/rig9', context=context)
+    lines = Lines()
+    reader_node.get_logger = lambda: lines
+    name = topics.relative(topics.PLANT_STATE)
+    watched = reader_node.create_subscription(JointState, name, ignore, rig_qos(), raw=True)
+    plain = reader_node.create_subscription(JointState, name, ignore, rig_qos(), raw=True)   # the numbers
+    check = PublisherCheck(reader_node)
+    check.watch(watched)
+    reader = DirectReader(reader_node, [watched, plain], check)
+    numbers = []
+
+    def send(pub, count):
+        deadline = time.monotonic() + 10.0
+        while pub.get_subscription_count() < 2 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        for _ in range(count):
+            pub.publish(JointState())
+        taken = [0, 0]
+        while taken != [count, count] and time.monotonic() < deadline:
+            reader.wait(0.1)
+            while reader.take(watched) is not None:
+                taken[0] += 1
+            while True:
+                with plain.handle:
+                    message = plain.handle.take_message(plain.msg_type, plain.raw)
+                if message is None:
+                    break
+                numbers.append(message[1]['publication_sequence_number'])
+                taken[1] += 1
+        assert taken == [count, count]
+
+    writers = [rclpy.create_node(f'adapter_writer{i}', namespace='/rig9', context=context) for i in range(3)]
+    first = writers[0].create_publisher(JointState, name, rig_qos())
+    send(first, 5)
+    writers[0].destroy_publisher(first)
+    restarted = writers[1].create_publisher(JointState, name, rig_qos())
+    send(restarted, 8)
+    assert numbers == [1, 2, 3, 4, 5, *range(1, 9)] and check.topics == [] and check.exit_code(0) == 0
+    second = writers[2].create_publisher(JointState, name, rig_qos())
+    send(second, 1)
+    send(restarted, 2)
+    assert numbers[-3:] == [1, 9, 10]
+    assert check.topics == ['/rig9/plant/state'] and check.exit_code(0) == EXIT_SECOND_PUBLISHER
+    assert len(lines.errors) == 1 and lines.errors[0].startswith('second publisher on /rig9/plant/state: ')
+    for node in [*writers, reader_node]:
+        node.destroy_node()
 
 
 def test_service_responder_answers_parameter_requests_without_an_executor(context):

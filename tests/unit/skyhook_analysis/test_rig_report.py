@@ -187,3 +187,19 @@ def test_a_compensated_run_is_predicted_with_its_compensation_or_not_at_all():
     assert "'compensation' = 'predictor'" in theory_problem(semi_active)
     plain_config = RigConfiguration({'plant': PLANT, 'road': ROAD, 'controller': CONTROLLER})
     assert theory_problem(plain_config) is None and 'compensation' not in plain_config.label()
+
+
+def test_a_second_publisher_is_one_warning_per_topic_naming_the_nodes_that_saw_it(measured, tmp_path):
+    config, results, analysis = measured
+    status = {'skyhook_plant: plant': {'second_publishers': '/rig/damper/command'},
+              'skyhook_controller: controller': {'second_publishers': 'none'},
+              'skyhook_analysis: analysis': {'second_publishers': '/rig/plant/state /rig/damper/command'}}
+    assert run_warnings(status) == [
+        'a second publisher sent on /rig/damper/command (the messages of two publishers interleaved, seen by the '
+        "plant, analysis): the run was not the rig's own loop alone",
+        'a second publisher sent on /rig/plant/state (the messages of two publishers interleaved, seen by the '
+        "analysis): the run was not the rig's own loop alone"]
+    text = write_report(tmp_path, config, results, analysis.ride_summary(), DelayMeter(), AnalysisSettings(),
+                        offline_reference=False, node_status=status).read_text()
+    assert text.count('**Warning:** a second publisher sent on') == 2
+    assert run_warnings({'skyhook_analysis: analysis': {'second_publishers': 'none'}}) == []

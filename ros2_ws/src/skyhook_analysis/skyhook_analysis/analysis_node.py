@@ -41,7 +41,7 @@ from skyhook_analysis.report.rig_configuration import (
     dwell_comparison,
     theory_problem,
 )
-from skyhook_analysis.report.rig_report import write_report
+from skyhook_analysis.report.rig_report import ANALYSIS_STATUS, write_report
 from skyhook_analysis.report.run_extent import RunExtent, run_extent
 from skyhook_common import topics
 from skyhook_common.messages import RejectCounter
@@ -58,6 +58,7 @@ from skyhook_common.node_support import (
 )
 from skyhook_common.ros import (
     DirectReader,
+    PublisherCheck,
     ServiceResponder,
     decode_joint_state,
     drop_time_source_subscription,
@@ -118,7 +119,7 @@ class AnalysisNode(Node):
         self._verdict_pub = self.create_publisher(TimeReference, rel(topics.DWELL_VERDICT), rig_qos(1000))
         self._verdict_sent = (None, None)     # (judged-to ns, measured-at ns) last published
         self.measured_at_ns: list[int] = []    # each dwell's verdict, in order: the road's dwell ends
-        self._diagnostics = DiagnosticsPublisher(self, 'skyhook_analysis: analysis')
+        self._diagnostics = DiagnosticsPublisher(self, ANALYSIS_STATUS)
         # the names as resolved (namespace, remaps), for the log lines
         self._resolved_names = {topics.ROAD_PROFILE: self._road_sub.topic_name,
                                 topics.PLANT_STATE: self._state_sub.topic_name,
@@ -127,8 +128,11 @@ class AnalysisNode(Node):
                                 topics.RIG_CONFIGURATION: self._config_sub.topic_name,
                                 topics.DIAGNOSTICS: self._diagnostics_sub.topic_name}
         self._service_responder = ServiceResponder(self)
+        # a second publisher on a per-step topic: reported, exit 4 at the end
+        self._publisher_check = PublisherCheck(self)
+        self._publisher_check.watch(self._state_sub, self._road_sub, self._signals_sub, self._command_sub)
         self._reader = DirectReader(self, [self._state_sub, self._road_sub, self._signals_sub, self._command_sub,
-                                           self._config_sub, self._diagnostics_sub])
+                                           self._config_sub, self._diagnostics_sub], self._publisher_check)
         self._wires = {topic: topic_wire(topic) for topic in topics.JOINT_STATE_LAYOUTS}
         # Each stream on its grid (skyhook_common.sequence); the commands on the states' grid,
         # known from the second state: commands that come before it wait in _early_commands.
@@ -473,6 +477,7 @@ class AnalysisNode(Node):
                   ('realized_delay_s', f'{self._delay.realized_delay_s:.6f}'),
                   *self._applied_status(),
                   ('buffered_samples', a.buffered_samples if a else sum(map(len, self._pending.values())))]
+        values += [('second_publishers', ' '.join(self._publisher_check.topics) or 'none')]
         values += [(f'received {t}', n) for t, n in self._received.items()]
         values += [(f'repeated {t}', n) for t, n in self._repeated.items() if n]
         return values + self._rejects.as_key_values()
@@ -492,15 +497,18 @@ class AnalysisNode(Node):
             level, message = WARN, self._config_note
         if self._rejects.total:
             level, message = WARN, f'{self._rejects.total} input messages rejected'
-        if (states := self._state_sub.get_publisher_count()) > 1:
-            level, message = ERROR, f'{states} publishers on {self._state_sub.topic_name}'
+        if (states := self._state_sub.get_publisher_count()) > 1:   # a restarted plant's old one may linger
+            level, message = WARN, f'{states} publishers on {self._state_sub.topic_name}'
+        if self._publisher_check.topics:
+            level, message = ERROR, self._publisher_check.message
         self._diagnostics.publish(level, message, self._status(),
                                   stamp=self._sequences[topics.PLANT_STATE].last_ns)   # its newest state
 
     # -- the loop -----------------------------------------------------------------------
 
     def run(self) -> int:
-        """Analyse until the plant has gone or a stop signal; then finish and report."""
+        """Analyse until the plant has gone or a stop signal; then finish and report; exit 0 (4: a second
+        publisher)."""
         end_reason = ''
         while not self._stop:
             self._service_responder.poll()
@@ -534,8 +542,10 @@ class AnalysisNode(Node):
         self._publish_diagnostics()
         flush_publishers([self._dwell_pub, self._ride_pub, self._config_pub, self._verdict_pub],
                          logger=self.get_logger())
+        status = self._publisher_check.exit_code(0)
+        second = f'; {self._publisher_check.message} (exit {status})' if status else ''
         self.get_logger().info(f'analysis done ({end_reason or "stopped by " + self._stop.signal_name}): '
-                               f'{len(self._results)} dwells measured')
+                               f'{len(self._results)} dwells measured{second}')
         if self._report_dir:
             self._await_precompile()
             config = dataclasses.replace(self._config, dwell_verdicts_ns=tuple(self.measured_at_ns))
@@ -545,10 +555,12 @@ class AnalysisNode(Node):
                                   control_rate_divisors=self._control_rate_divisors,
                                   received=dict(self._received),
                                   repeated={t: n for t, n in self._repeated.items() if n}, rejected=self._rejects.total,
-                                  node_status=self.node_status, extent=self._run_extent(end_reason),
+                                  node_status={**self.node_status, ANALYSIS_STATUS: {
+                                      'second_publishers': ' '.join(self._publisher_check.topics) or 'none'}},
+                                  extent=self._run_extent(end_reason),
                                   applied=self._applied, failsafe_events=self._failsafe_events)
             self.get_logger().info(f'report: {report}')
-        return 0
+        return status
 
     def _run_extent(self, end_reason: str) -> RunExtent:
         """The planned run against the states that came (a run cut short is reported as such)."""

@@ -14,6 +14,7 @@ import argparse
 import json
 import math
 import os
+import re
 import shutil
 import signal
 import sys
@@ -47,6 +48,7 @@ from skyhook_bringup.rig_plan import (
     realtime_overrides,
 )
 from skyhook_common.delay_models import MODEL_NAMES
+from skyhook_common.errors import EXIT_SECOND_PUBLISHER
 from skyhook_common.realtime import AUTO_PRIORITY, RT_THREADS, fifo_permitted
 from skyhook_common.topics import PLANT_STATE as PLANT_STATE_TOPIC
 from skyhook_common.topics import normalize_namespace
@@ -409,7 +411,7 @@ def run(args, stops: StopRequests) -> int:
         if not stops:
             progress.update(clock.sim_time_s, force=True)
             progress.close()
-            if plant.returncode != 0:
+            if plant.returncode not in (0, EXIT_SECOND_PUBLISHER):     # a second publisher: the run is complete
                 _check_processes([plant], recorder_lost)
             # The analysis node finishes by itself once the plant has gone: last dwell, report.
             print('analysis: measuring the last dwell and writing the report', file=sys.stderr)
@@ -439,6 +441,9 @@ def run(args, stops: StopRequests) -> int:
     print('\nnode                           exit  log', file=sys.stderr)
     for proc in processes:
         print(f'{proc.name:30s} {proc.returncode:4d}  {proc.log_path}', file=sys.stderr)
+    for name, code, log_path in failed:
+        if code == EXIT_SECOND_PUBLISHER:
+            print(f'error: {name}: {_second_publisher_reason(log_path)} (exit {code}; see {log_path})', file=sys.stderr)
     if refused is not None:
         return 2
     report = out / 'report.md'
@@ -550,12 +555,15 @@ def _close_link(link, partition, out: Path | None = None) -> None:
 def _check_processes(processes, recorder_lost: bool) -> bool:
     """Raise if a node other than the recorder failed; warn once if the recorder did.
 
+    A node that exited with EXIT_SECOND_PUBLISHER has finished its run (it saw a second
+    publisher on a rig topic and said so): the run goes on, and it fails the launch at the end.
+
     Raises:
         NodeRefused: a node refused its configuration (exit 2); its own line is the message.
         LaunchError: a node failed otherwise.
     """
     for proc in processes:
-        if proc.returncode in (None, 0):
+        if proc.returncode in (None, 0, EXIT_SECOND_PUBLISHER):   # 4: its run is over; named at the end
             continue
         if proc.returncode == 2:
             reason = next((line for line in reversed(proc.log_text().splitlines()) if line.startswith('error: ')),
@@ -568,6 +576,16 @@ def _check_processes(processes, recorder_lost: bool) -> bool:
                   'the rig goes on without recording', file=sys.stderr)
         recorder_lost = True
     return recorder_lost
+
+
+def _second_publisher_reason(log_path: Path) -> str:
+    """What a node that exited with EXIT_SECOND_PUBLISHER said: 'second publisher on <topics>'."""
+    try:
+        text = Path(log_path).read_text(encoding='utf-8', errors='replace')
+    except OSError:
+        text = ''
+    topics = list(dict.fromkeys(re.findall(r'second publisher on ([^\s:,]+): ', text)))   # its error lines
+    return f'second publisher on {", ".join(topics)}' if topics else 'a second publisher on a rig topic'
 
 
 def print_summary(analysis_json: Path, stream=sys.stderr) -> None:

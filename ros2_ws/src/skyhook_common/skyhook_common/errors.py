@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import math
 
-#: exit codes of every rig node and tool: 0 done, 2 a user's mistake (bad parameter), 3 a runtime failure
+#: exit codes of every rig node and tool: 0 done, 2 a user's mistake (bad parameter), 3 a runtime failure,
+#: 4 the run completed but a second publisher sent on a rig topic the node reads (skyhook_common.publishers)
 EXIT_BAD_PARAMETER = 2
 EXIT_RUNTIME_FAILURE = 3
+EXIT_SECOND_PUBLISHER = 4
 
 
 class ParameterError(ValueError):

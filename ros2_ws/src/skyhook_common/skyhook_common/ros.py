@@ -17,7 +17,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
+from skyhook_common.errors import EXIT_SECOND_PUBLISHER
 from skyhook_common.messages import joint_state_problem
+from skyhook_common.publishers import PublisherRuns
 from skyhook_common.stamps import stamp_to_ns
 from skyhook_common.topics import JOINT_STATE_LAYOUTS, RIG_QOS_DEPTH
 from skyhook_common.wire import JointStateWire, joint_state_template
@@ -35,17 +37,58 @@ def topic_wire(topic: str) -> JointStateWire:
     return joint_state_template(JointState, names, fields, counts, serialize_message)
 
 
+class PublisherCheck:
+    """The second-publisher rule (skyhook_common.publishers) on a node's rig subscriptions.
+
+    `watch(subscription)` before a DirectReader is built on it with this check; the reader
+    then offers each taken message's publication sequence number. The first message that
+    shows a second publisher on a topic is one error line naming the (resolved) topic;
+    the node reports `topics` in its diagnostics and closing line and exits with
+    `exit_code(...)` at the end of its run (it does not stop early).
+    """
+
+    def __init__(self, node):
+        self._logger = node.get_logger()
+        self.runs: dict = {}            # subscription -> PublisherRuns
+        self.topics: list[str] = []     # resolved names where a second publisher was seen, in order
+
+    def watch(self, *subscriptions) -> None:
+        for subscription in subscriptions:
+            self.runs[subscription] = PublisherRuns()
+
+    def shown(self, topic: str, number: int) -> None:
+        """A second publisher seen on `topic` for the first time (message number `number`)."""
+        self.topics.append(topic)
+        self._logger.error(f'second publisher on {topic}: the messages of two publishers interleave (publication '
+                           f'sequence number {number} continues a run other than the last message\'s); their '
+                           f'messages are checked as any other, and the node exits with code '
+                           f'{EXIT_SECOND_PUBLISHER} at the end of its run')
+
+    @property
+    def message(self) -> str:
+        """'second publisher on <topics>' (a diagnostics message), or '' if none was seen."""
+        return f'second publisher on {", ".join(self.topics)}' if self.topics else ''
+
+    def exit_code(self, status: int) -> int:
+        """The node's exit code: its run's, else EXIT_SECOND_PUBLISHER if a second publisher was seen."""
+        return status or (EXIT_SECOND_PUBLISHER if self.topics else 0)
+
+
 class DirectReader:
     """Takes messages from a set of subscriptions without an executor.
 
     Subscriptions are created with a no-op callback and must not also be spun by an
     executor. `take(sub)` returns the next message or None; `wait(timeout_s)` blocks
-    until one of the subscriptions (or the node's guard condition) is ready.
+    until one of the subscriptions (or the node's guard condition) is ready. With a
+    PublisherCheck, the messages of the subscriptions it watches are checked for a
+    second publisher (one comparison per message while there is one publisher).
     """
 
-    def __init__(self, node, subscriptions):
+    def __init__(self, node, subscriptions, publishers: PublisherCheck | None = None):
         self._subscriptions = list(subscriptions)
         self._wait_set = _rclpy.WaitSet(len(self._subscriptions), 0, 0, 0, 0, 0, node.context.handle)
+        self._publishers = publishers
+        self._runs = publishers.runs if publishers is not None else {}
 
     @property
     def size(self) -> int:
@@ -56,7 +99,16 @@ class DirectReader:
         """Next message of `subscription`, or None if it has none waiting."""
         with subscription.handle:
             taken = subscription.handle.take_message(subscription.msg_type, subscription.raw)
-        return None if taken is None else taken[0]
+        if taken is None:
+            return None
+        runs = self._runs.get(subscription)
+        if runs is not None:
+            number = taken[1]['publication_sequence_number']
+            if number == runs.expected:
+                runs.expected = number + 1
+            elif runs.see(number):
+                self._publishers.shown(subscription.topic_name, number)
+        return taken[0]
 
     def wait(self, timeout_s: float | None) -> None:
         """Block until a subscription has data or timeout_s passes (None: forever)."""

@@ -29,6 +29,7 @@ from sensor_msgs.msg import JointState
 from skyhook_common import topics
 from skyhook_common.messages import RejectCounter, joint_state_problem
 from skyhook_common.node_support import (
+    ERROR,
     OK,
     WARN,
     DiagnosticsPublisher,
@@ -43,6 +44,7 @@ from skyhook_common.node_support import (
 from skyhook_common.realtime import RealtimeOutcome, RealtimeRequest
 from skyhook_common.ros import (
     DirectReader,
+    PublisherCheck,
     ServiceResponder,
     drop_time_source_subscription,
     ignore,
@@ -115,7 +117,9 @@ class ControllerNode(Node):
         self.clock_sub = (self.create_subscription(Clock, topics.CLOCK, ignore,
                                                    QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
                           if measure_age else None)
-        self.reader = DirectReader(self, [self.state_sub])
+        self.publisher_check = PublisherCheck(self)      # a second plant: reported, exit 4 at the end
+        self.publisher_check.watch(self.state_sub)
+        self.reader = DirectReader(self, [self.state_sub], self.publisher_check)
         self.plant_watch = PeerWatch(p['plant_gone_timeout_s'], p['plant_silent_timeout_s'])
 
         self.state_wire = topic_wire(topics.PLANT_STATE)
@@ -137,7 +141,7 @@ class ControllerNode(Node):
             f'compensation {self.core.compensation_description()}')
 
     def run(self) -> int:
-        """Answer states until SIGINT/SIGTERM; exit status 0."""
+        """Answer states until SIGINT/SIGTERM or the plant has gone; exit status 0 (4: a second publisher)."""
         self.realtime = enter_realtime(self, self.realtime_request)
         take = self.reader.take
         sub = self.state_sub
@@ -181,10 +185,12 @@ class ControllerNode(Node):
         self.publish_diagnostics()
         # What the recorder and the analysis have not acknowledged yet must not go with this process.
         flush_publishers([self.command_pub, self.diagnostics_pub.publisher], logger=self.get_logger())
+        status = self.publisher_check.exit_code(0)
+        second = f'; {self.publisher_check.message} (exit {status})' if status else ''
         self.get_logger().info(f'controller done ({end_reason or "stopped by " + stop.signal_name}): '
                                f'{self.received} states, {self.sent} commands, {self.superseded} superseded, '
-                               f'{self.rejects.total} rejected')
-        return 0
+                               f'{self.rejects.total} rejected{second}')
+        return status
 
     def process(self, raw: bytes):
         """Run one serialized state through the core: (stamp_ns, F, vr), or None if rejected."""
@@ -360,6 +366,7 @@ class ControllerNode(Node):
             ('states_repeated', self.repeated),
             ('restarts', self.restarts),
             ('states_rejected', self.rejects.total),
+            ('second_publishers', ' '.join(self.publisher_check.topics) or 'none'),
             ('injected_drops', self.core.queue.dropped),
             ('state_age_last_s', repr(self.age_last_s)),
             ('state_age_max_s', repr(self.age_max_s)),
@@ -374,6 +381,8 @@ class ControllerNode(Node):
             level, message = WARN, f'{self.sent} commands, {self.rejects.total} states rejected'
         if self.delay.rounding_warning:
             level, message = WARN, f'{message}; {self.delay.rounding_warning}'
+        if self.publisher_check.topics:
+            level, message = ERROR, f'{self.sent} commands; {self.publisher_check.message}'
         stamp = None
         if self.core.last_stamp_ns is not None:
             stamp = Time()

@@ -31,7 +31,15 @@ from skyhook_common.node_support import (
 )
 from skyhook_common.observer_progress import ObserverProgress
 from skyhook_common.realtime import RealtimeOutcome, RealtimeRequest
-from skyhook_common.ros import DirectReader, ServiceResponder, decode_joint_state, ignore, rig_qos, topic_wire
+from skyhook_common.ros import (
+    DirectReader,
+    PublisherCheck,
+    ServiceResponder,
+    decode_joint_state,
+    ignore,
+    rig_qos,
+    topic_wire,
+)
 from skyhook_common.sequence import OUT_OF_SEQUENCE, GridSequence
 from skyhook_common.stamps import set_stamp, stamp_to_ns
 from skyhook_common.topics import (
@@ -100,8 +108,10 @@ class PlantNode(Node):
         self._observers = _ObserverWatch(self, p['observer_stall_timeout_s'])
         self._road_sub = self.create_subscription(JointState, relative(ROAD_PROFILE), ignore, qos, raw=True)
         self._command_sub = self.create_subscription(JointState, relative(DAMPER_COMMAND), ignore, qos, raw=True)
-        self._road_reader = DirectReader(self, [self._road_sub])
-        self._command_reader = DirectReader(self, [self._command_sub])
+        self._publisher_check = PublisherCheck(self)      # a second road or controller: reported, exit 4 at the end
+        self._publisher_check.watch(self._road_sub, self._command_sub)
+        self._road_reader = DirectReader(self, [self._road_sub], self._publisher_check)
+        self._command_reader = DirectReader(self, [self._command_sub], self._publisher_check)
         self._diagnostics = DiagnosticsPublisher(self, 'skyhook_plant: plant')
         self._service_responder = ServiceResponder(self)
         self._parameter_announcer = ParameterAnnouncer(self)
@@ -145,7 +155,7 @@ class PlantNode(Node):
             loop.spin_s = 0.0
         wall_start = time.monotonic()
         end_ns = round(self._duration_s * 1e9) if self._duration_s > 0 else None
-        status = loop.run(end_ns, realtime=self._mode == 'realtime')
+        status = self._publisher_check.exit_code(loop.run(end_ns, realtime=self._mode == 'realtime'))
         self._finish(status, time.monotonic() - wall_start)
         return status
 
@@ -285,7 +295,8 @@ class PlantNode(Node):
                    ('observers_stalled', ' '.join(self._observers.progress.stalled) or 'none')]
         values += [('live_changes', '; '.join(self._live_changes) or 'none')]
         values += [('clock_publishers', self.count_publishers(self._clock_pub.topic_name)),
-                   ('command_publishers', self._command_sub.get_publisher_count())]
+                   ('command_publishers', self._command_sub.get_publisher_count()),
+                   ('second_publishers', ' '.join(self._publisher_check.topics) or 'none')]
         return values + self._realtime.status_values() + self._rejects.as_key_values()
 
     def _publish_diagnostics(self) -> None:
@@ -303,6 +314,8 @@ class PlantNode(Node):
             level, message = ERROR, f'another node publishes {self._clock_pub.topic_name}: two sim clocks'
         if loop.fallback:
             level, message = ERROR, 'no damper commands: fail-safe damping active'
+        if self._publisher_check.topics:
+            level, message = ERROR, self._publisher_check.message
         stamp = Clock().clock
         set_stamp(stamp, loop.last_clock_ns)
         self._diagnostics.publish(level, message, self._status_values(), stamp)
@@ -318,7 +331,7 @@ class PlantNode(Node):
                    'rejected': self._rejects.total, 'road_spacing_changes': self._road.spacing_changes,
                    'fallback_active': loop.fallback, 'scheduling': self._realtime.describe(),
                    'observer_hold_s': loop.observer_hold_s, 'observer_stalls': self._observers.progress.stalls,
-                   'observers': self._observers.progress.names}
+                   'observers': self._observers.progress.names, 'second_publishers': self._publisher_check.topics}
         if loop.jitter.count:
             summary.update(jitter_p50_s=loop.jitter.percentile_s(50), jitter_p99_s=loop.jitter.percentile_s(99),
                            jitter_max_s=loop.jitter.max_s)
@@ -327,8 +340,9 @@ class PlantNode(Node):
         self._parameter_announcer.announce()
         flush_publishers([self._clock_pub, self._state_pub, self._signals_pub, self._diagnostics.publisher,
                           self._parameter_announcer.publisher], logger=self.get_logger())
+        second = f'; {self._publisher_check.message} (exit {status})' if self._publisher_check.topics else ''
         self.get_logger().info(f'plant done ({loop.end_reason}): {core.step_index} steps, {sim_s:.3f} s sim in '
-                               f'{wall_s:.2f} s wall; summary {json.dumps(summary)}')
+                               f'{wall_s:.2f} s wall{second}; summary {json.dumps(summary)}')
         if self._summary_file:
             with open(self._summary_file, 'w', encoding='utf-8') as handle:
                 json.dump(summary, handle, indent=2)

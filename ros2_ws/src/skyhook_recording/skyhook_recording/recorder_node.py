@@ -24,8 +24,9 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from skyhook_common import topics as rig
-from skyhook_common.errors import EXIT_BAD_PARAMETER, EXIT_RUNTIME_FAILURE, ParameterError
+from skyhook_common.errors import EXIT_BAD_PARAMETER, EXIT_RUNTIME_FAILURE, EXIT_SECOND_PUBLISHER, ParameterError
 from skyhook_common.node_support import ProgressReporter, refuse_unknown_parameters, run_node
+from skyhook_common.publishers import PublisherRuns
 from skyhook_common.ros import DirectReader, ServiceResponder, drop_time_source_subscription
 from skyhook_common.topics import PLANT_STATE
 from skyhook_recording import BagError, BagWriter, OfferedQos, leading_time_ns, message_type
@@ -98,6 +99,8 @@ class _Topic:
         self.bag_id: int | None = None
         self.single_publisher = True
         self.time_rule = time_rule(name, msgtype)
+        # the per-step topics have one publisher each (a restarted one aside): a second is reported
+        self.runs = PublisherRuns() if name in rig.JOINT_STATE_LAYOUTS else None
 
 
 class Recorder(Node):
@@ -137,6 +140,7 @@ class Recorder(Node):
         self._last_status = time.monotonic()
         self._last_status_count = 0
         self.failed: str | None = None
+        self.second_publishers: list[str] = []     # per-step topics where two publishers' messages interleaved
         self.get_logger().info(f'recording {len(self.topics)} topics into {self.writer.path} '
                                f'(log time: {LOG_TIME_NOTE[self.clock.use_sim_time]})')
         self._ready = False
@@ -192,21 +196,35 @@ class Recorder(Node):
         finally:
             self._unready()
         self._finish()
-        return 0
+        return EXIT_SECOND_PUBLISHER if self.second_publishers else 0
 
     def _take(self, topic: _Topic, out: list[Received]) -> None:
         handle = topic.subscription.handle
         msg_type = topic.subscription.msg_type
-        name, rule = topic.name, topic.time_rule
+        name, rule, runs = topic.name, topic.time_rule, topic.runs
         for _ in range(TAKE_BATCH):
             with handle:
                 taken = handle.take_message(msg_type, True)
             if taken is None:
                 return
             data, info = taken
+            sequence = info.get('publication_sequence_number') or 0
             out.append(Received(name, data, info.get('received_timestamp') or time.time_ns(),
-                                info.get('source_timestamp') or 0,
-                                info.get('publication_sequence_number') or 0, rule))
+                                info.get('source_timestamp') or 0, sequence, rule))
+            if runs is not None and runs.offer(sequence):
+                self._second_publisher(topic, sequence)
+
+    def _second_publisher(self, topic: _Topic, sequence: int) -> None:
+        """Two publishers' messages interleave on a per-step topic (skyhook_common.publishers): said once,
+        recorded as they came, counted in the bag, exit 4 at the end; sequence gaps no longer mean loss."""
+        self.second_publishers.append(topic.bag_name)
+        topic.single_publisher = False
+        self.gaps.lost.pop(topic.name, None)
+        self.gaps.before_first.pop(topic.name, None)
+        self.get_logger().error(f'second publisher on {topic.bag_name}: the messages of two publishers interleave '
+                                f'(publication sequence number {sequence} continues a run other than the last '
+                                f'message\'s); recording them as they come, and exiting with code '
+                                f'{EXIT_SECOND_PUBLISHER} once stopped')
 
     def _record_round(self) -> int:
         """Take what is waiting (clock last), write it in reception order; returns the count."""
@@ -285,10 +303,13 @@ class Recorder(Node):
         late = self.gaps.before_first
         self.writer.set_custom_data('missed_before_first', str(sum(late.values())))
         self.writer.set_custom_data('recorder', 'skyhook_analysis recorder')
+        self.writer.set_custom_data('second_publishers', ' '.join(self.second_publishers) or 'none')
         self.writer.close()
         counts = ', '.join(f'{k} {v}' for k, v in self.writer.topic_counts().items())
+        second = (f'; second publisher on {", ".join(self.second_publishers)} (exit {EXIT_SECOND_PUBLISHER})'
+                  if self.second_publishers else '')
         self.get_logger().info(f'bag {self.writer.path} closed: {self.writer.message_count} messages '
-                               f'({counts}); {self.gaps.total} lost')
+                               f'({counts}); {self.gaps.total} lost{second}')
         if self.clock.bad_stamps or self.clock.bad_clocks:
             self.get_logger().warning(f'{self.clock.bad_stamps} stamped messages with a negative or unreadable '
                                       f'stamp and {self.clock.bad_clocks} such /clock messages were logged '

@@ -109,12 +109,20 @@ CSV_COLUMNS = [*TRANSMISSIBILITY_FIELDS, 'replica_peak_ratio', 'replica_harmonic
 #: the loop's nodes and the names of their diagnostics statuses
 LOOP_STATUS = {'plant': 'skyhook_plant: plant', 'controller': 'skyhook_controller: controller',
                'road': 'skyhook_plant: road'}
+ANALYSIS_STATUS = 'skyhook_analysis: analysis'
 
 
 def run_warnings(node_status: dict) -> list[str]:
     """What made the run differ from the configured loop, from the nodes' last diagnostics."""
     plant = node_status.get('skyhook_plant: plant', {})
     warnings = []
+    seen: dict[str, list[str]] = {}     # topic -> the nodes that saw a second publisher on it
+    for node, status_name in {**LOOP_STATUS, 'analysis': ANALYSIS_STATUS}.items():
+        for topic in node_status.get(status_name, {}).get('second_publishers', 'none').split():
+            if topic != 'none':
+                seen.setdefault(topic, []).append(node)
+    warnings += [f'a second publisher sent on {topic} (the messages of two publishers interleaved, seen by the '
+                 f'{", ".join(nodes)}): the run was not the rig\'s own loop alone' for topic, nodes in seen.items()]
     fallback = int(plant.get('fallback_steps', 0) or 0)
     if fallback:
         warnings.append(f'the plant ran {fallback} steps on its fail-safe damper ({plant.get("command_timeouts", "?")} '
@@ -167,7 +175,8 @@ def write_report(out: Path, config: RigConfiguration, results, ride, delay, sett
         offline_reference: also run the offline references (replica, DDE, control rates).
         received, rejected: message counts per topic, rejected messages.
         repeated: messages per topic that came again unchanged (same stamp and values) and were skipped.
-        node_status: the loop nodes' (plant, controller, road) last diagnostics {status name: {key: value}}.
+        node_status: the loop nodes' (plant, controller, road) last diagnostics {status name: {key: value}},
+            and the analysis' own `second_publishers`.
         control_rate_divisors: the control-rate study's divisors of h (empty: no study).
         extent: the planned run against the one that took place (a run cut short is
             reported at the top, a dwell it ended inside is not steady, dwells never run
