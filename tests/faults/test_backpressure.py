@@ -44,7 +44,8 @@ def run_with_frozen_recorder(logs, observer_max_lag_s: float):
                            'observer_max_lag_s': observer_max_lag_s},
                  'recorder': {'qos_depth': DEPTH}, 'road': ROAD}
     probe_topics = {OBSERVER_PROGRESS: TimeReference, CLOCK: Clock}
-    with TopicProbe(probe_topics) as probe, Rig(logs, overrides, record=True) as rig:
+    # the plant waits for the probe's /clock reader before step 0: the control case reads the clock
+    with TopicProbe(probe_topics) as probe, Rig(logs, overrides, readers=(CLOCK,), record=True) as rig:
         rig.start()
         recorder = rig['recorder']
 
@@ -58,8 +59,7 @@ def run_with_frozen_recorder(logs, observer_max_lag_s: float):
             if observer_max_lag_s > 0.0:
                 time.sleep(FROZEN_S)
             else:
-                # under load the probe's /clock reader may match after its progress reader: the
-                # first clock it has is at or after the stop, which only makes the wait longer
+                # the first clock the probe has may be at or after the stop: that only makes the wait longer
                 assert probe.wait_for(lambda: probe.messages[CLOCK], 60.0), rig.tail()
                 frozen_at_ns = stamp_to_ns(probe.messages[CLOCK][-1].clock)
                 assert probe.wait_for(lambda: stamp_to_ns(probe.messages[CLOCK][-1].clock)
