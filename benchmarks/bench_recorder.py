@@ -10,6 +10,11 @@ its end and its peak.
 Usage (after scripts/setup.sh and source scripts/env.sh):
     python benchmarks/bench_recorder.py                 # 5k, 10k, 20k, 40k msg/s, 8 s each
     python benchmarks/bench_recorder.py --rates 10000 --seconds 30
+    python benchmarks/bench_recorder.py --live-view     # the recorder also serving the live view, with a client
+
+--live-view: the recorder serves the Foxglove live view (live_view_port) to a client
+(tests/live_view_client --count) subscribed to every rig topic; /clock and /plant/state
+go out decimated, the extra topics are not rig topics and are not served.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ import argparse
 import json
 import os
 import platform
+import signal
 import subprocess
 import sys
 import tempfile
@@ -101,20 +107,40 @@ def recorder_pid(root_pid: int) -> int:
     return int(kids[0]) if kids else root_pid
 
 
-def run_level(rate: float, seconds: float, workdir: Path) -> dict:
+def start_client(log: Path, recorder: subprocess.Popen, out: Path) -> subprocess.Popen:
+    """A live view client of the recorder (once its log names the port), subscribed to every rig topic."""
+    from bench_rig import live_view_client, served_port
+
+    from skyhook_recording.config import RIG_TOPIC_TYPES
+    while (port := served_port(log.read_text(encoding='utf-8'))) is None:
+        if recorder.poll() is not None:
+            raise SystemExit(f'recorder failed:\n{log.read_text(encoding="utf-8")}')
+        time.sleep(0.02)
+    with open(out, 'wb') as stdout:
+        client = subprocess.Popen(['node', str(live_view_client()), '--count', f'ws://127.0.0.1:{port}',
+                                   *RIG_TOPIC_TYPES], stdout=stdout, stderr=subprocess.STDOUT,
+                                  stdin=subprocess.DEVNULL)
+    time.sleep(1.0)      # connected and subscribed
+    return client
+
+
+def run_level(rate: float, seconds: float, workdir: Path, live_view: bool = False) -> dict:
     from skyhook_bringup.node_processes import find_executable
     from skyhook_recording import BagReader
     bag = workdir / f'bench_{int(rate)}'
     ready = workdir / f'bench_{int(rate)}.ready'
-    recorder = subprocess.Popen(
-        [str(find_executable('skyhook_recording', 'recorder_node')), '--ros-args', '-p', f'output:={bag}',
-         '-p', 'use_sim_time:=true', '-p', f'ready_file:={ready}',
-         '-p', 'topics:=[/clock,/plant/state,/bench/a=sensor_msgs/msg/JointState,'
-               '/bench/b=sensor_msgs/msg/JointState]'],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    log = workdir / f'bench_{int(rate)}.log'
+    with open(log, 'wb') as out:
+        recorder = subprocess.Popen(
+            [str(find_executable('skyhook_recording', 'recorder_node')), '--ros-args', '-p', f'output:={bag}',
+             '-p', 'use_sim_time:=true', '-p', f'ready_file:={ready}',
+             '-p', 'topics:=[/clock,/plant/state,/bench/a=sensor_msgs/msg/JointState,'
+                   '/bench/b=sensor_msgs/msg/JointState]', *(['-p', 'live_view_port:=0'] if live_view else [])],
+            stdout=out, stderr=subprocess.STDOUT)
+    client = start_client(log, recorder, workdir / f'client_{int(rate)}.jsonl') if live_view else None
     while not ready.exists():
         if recorder.poll() is not None:
-            raise SystemExit(f'recorder failed:\n{recorder.stdout.read()}')
+            raise SystemExit(f'recorder failed:\n{log.read_text(encoding="utf-8")}')
         time.sleep(0.02)
     pid = recorder_pid(recorder.pid)
     pub = subprocess.Popen([sys.executable, __file__, '--publisher', str(rate), str(seconds)],
@@ -130,17 +156,25 @@ def run_level(rate: float, seconds: float, workdir: Path) -> dict:
     late = rss_kib(pid)
     peak = rss_kib(pid, 'VmHWM')
     cpu = (cpu_s(pid) - cpu_before) / (time.monotonic() - started)
+    served = ''
+    if client is not None:       # before its server goes with the recorder
+        client.send_signal(signal.SIGTERM)
+        client.wait(10.0)
+        counts = [json.loads(line)['counts'] for line in
+                  (workdir / f'client_{int(rate)}.jsonl').read_text(encoding='utf-8').splitlines()
+                  if line.startswith('{') and '"counts"' in line]
+        served = ', '.join(f'{t} {n}' for t, n in (counts[-1] if counts else {}).items()) or 'nothing'
     recorder.send_signal(2)
-    log = recorder.communicate(timeout=60)[0]
+    recorder.wait(timeout=60)
     if recorder.returncode != 0:
-        raise SystemExit(f'recorder exit {recorder.returncode}:\n{log}')
+        raise SystemExit(f'recorder exit {recorder.returncode}:\n{log.read_text(encoding="utf-8")}')
     with BagReader(bag) as reader:
         recorded = reader.message_count
         size = next(bag.glob('*.mcap')).stat().st_size
     return {'target_msgs_per_s': rate, 'published': result['published'], 'recorded': recorded,
             'lost': result['published'] - recorded, 'sustained_msgs_per_s': recorded / result['elapsed_s'],
             'seconds': result['elapsed_s'], 'rss_early_mib': (early or late) / 1024, 'rss_end_mib': late / 1024,
-            'rss_peak_mib': peak / 1024, 'bag_mib': size / 2**20, 'cpu_core_fraction': cpu}
+            'rss_peak_mib': peak / 1024, 'bag_mib': size / 2**20, 'cpu_core_fraction': cpu, 'client': served}
 
 
 def main() -> int:
@@ -151,6 +185,8 @@ def main() -> int:
     parser.add_argument('--rates', type=float, nargs='+', default=[5000, 10000, 20000, 40000],
                         help='aggregate message rates to try, msg/s')
     parser.add_argument('--seconds', type=float, default=8.0, help='publishing time per rate, s')
+    parser.add_argument('--live-view', action='store_true',
+                        help='the recorder also serves the live view, to a client subscribed to every rig topic')
     args = parser.parse_args()
     _domain_lock = use_private_domain()  # noqa: F841 - held while the benchmark runs
     print(f'machine: {cpu_model()}, {os.cpu_count()} cores; '
@@ -159,11 +195,12 @@ def main() -> int:
           f'{"CPU":>5} {"RSS early":>9} {"RSS end":>8} {"RSS peak":>8} {"bag MiB":>7}')
     with tempfile.TemporaryDirectory(prefix='bench_recorder_') as tmp:
         for rate in args.rates:
-            r = run_level(rate, args.seconds, Path(tmp))
+            r = run_level(rate, args.seconds, Path(tmp), args.live_view)
             print(f'{r["target_msgs_per_s"]:>9.0f} {r["published"]:>9} {r["recorded"]:>9} {r["lost"]:>5} '
                   f'{r["sustained_msgs_per_s"]:>11.0f} {100 * r["cpu_core_fraction"]:>4.0f}% '
                   f'{r["rss_early_mib"]:>7.1f}Mi {r["rss_end_mib"]:>6.1f}Mi '
-                  f'{r["rss_peak_mib"]:>6.1f}Mi {r["bag_mib"]:>7.2f}', flush=True)
+                  f'{r["rss_peak_mib"]:>6.1f}Mi {r["bag_mib"]:>7.2f}'
+                  + (f'  live view client decoded: {r["client"]}' if args.live_view else ''), flush=True)
     return 0
 
 

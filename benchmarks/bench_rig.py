@@ -19,8 +19,9 @@ the slow drifts of a shared machine) and what the recorder and the analysis coun
 --udp the full rig with the recorder and the analysis on UDPv4 (the launcher's
 --observer-transport udp); --clock-every-n the full rig with /clock decimated (and the road
 sampled coarser, --road-sample-period-s); --live-view the closed loop and the full rig each
-with the Foxglove live view beside them and a WebSocket client (tests/live_view_client)
-subscribed to every rig topic, each against the same rig without it in its round; --cpu
+with the Foxglove live view node beside them, and the full rig with its recorder serving the
+live view (live_view_port), each with a WebSocket client (tests/live_view_client) subscribed
+to every rig topic and against the same rig without a live view in its round; --cpu
 samples every node's threads and prints, per variant, the CPU time each process spends per
 step (its Python thread, Fast DDS's receive and event threads) over the middle of the run.
 Each run line gives the hypervisor's steal time during the run: on a shared VM, rounds with
@@ -69,32 +70,43 @@ def live_view_client() -> Path:
     return LIVE_VIEW_CLIENT / 'client.js'
 
 
-class LiveView:
-    """The live view node and a client subscribed to every rig topic (counting what it decodes)."""
+def served_port(log_text: str) -> int | None:
+    """The port of a live view's `serving ... on ws://127.0.0.1:PORT` log line (None before it)."""
+    match = re.search(r'on ws://127\.0\.0\.1:(\d+) ', log_text)
+    return int(match[1]) if match else None
 
-    def __init__(self, logs: Path, env=None):
+
+class LiveView:
+    """A client of a live view, subscribed to every rig topic (counting what it decodes), and
+    the live view node it watches (`node`) unless the recorder serves it."""
+
+    def __init__(self, logs: Path, env=None, server=None):
         from skyhook_bringup.node_processes import NodeProcess
         from skyhook_recording.config import RIG_TOPIC_TYPES
-        self.node = NodeProcess('skyhook_recording', 'live_view_node', logs / 'live_view.log',
-                                {'port': 0, 'use_sim_time': True}, node_name='live_view', env=env)
+        self.node = None
+        if server is None:
+            server = self.node = NodeProcess('skyhook_recording', 'live_view_node', logs / 'live_view.log',
+                                             {'port': 0, 'use_sim_time': True}, node_name='live_view', env=env)
         deadline = time.monotonic() + 60.0
-        while not (match := re.search(r'on ws://127\.0\.0\.1:(\d+) ', self.node.log_text())):
-            if time.monotonic() > deadline or self.node.returncode is not None:
-                self.node.stop()
-                raise RuntimeError('the live view did not serve:\n' + self.node.log_text()[-2000:])
+        while (port := served_port(server.log_text())) is None:
+            if time.monotonic() > deadline or server.returncode is not None:
+                if self.node is not None:
+                    self.node.stop()
+                raise RuntimeError('the live view did not serve:\n' + server.log_text()[-2000:])
             time.sleep(0.05)
         self._out = logs / 'client.jsonl'
         with open(self._out, 'wb') as out:
-            self.client = subprocess.Popen(['node', str(live_view_client()), '--count', f'ws://127.0.0.1:{match[1]}',
+            self.client = subprocess.Popen(['node', str(live_view_client()), '--count', f'ws://127.0.0.1:{port}',
                                             *RIG_TOPIC_TYPES], stdout=out, stderr=subprocess.STDOUT,
                                            stdin=subprocess.DEVNULL)
-        time.sleep(1.0)      # connected and subscribed (the live view joins the run only once it has started)
+        time.sleep(1.0)      # connected and subscribed (the live view node joins the run only once it has started)
 
     def stop(self) -> str:
-        """Stop both; what the client decoded of the per-step topics."""
+        """Stop the client (and the node); what the client decoded of the per-step topics."""
         self.client.send_signal(signal.SIGTERM)
         self.client.wait(10.0)
-        self.node.stop()
+        if self.node is not None:
+            self.node.stop()
         counts = {}
         for line in self._out.read_text(encoding='utf-8').splitlines():
             if line.startswith('{') and '"counts"' in line:
@@ -102,17 +114,22 @@ class LiveView:
         return ', '.join(f'{t} {counts.get(t, 0)}' for t in PER_STEP_TOPICS)
 
 
+#: --live-view variants: the live view node beside the rig, or the recorder serving it
+LIVE_VIEW_NODE, LIVE_VIEW_RECORDER = 'node', 'recorder'
+
+
 def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'default',
             sampler: ThreadCpuSampler | None = None, clock_every_n: int = 1,
             road_sample_period_s: float = 0.001, rt_priority: int = 0, rt_threads: str = 'loop',
-            live_view: bool = False) -> dict:
+            live_view: str = '') -> dict:
     """Run the loop with the given observers for `steps` steps; the plant's summary plus counts.
 
     `rt_priority`, `rt_threads`: the loop nodes' (road, plant, controller) SCHED_FIFO
     priority and which of their threads get it; the observers stay at normal priority.
     With the recorder, 'bag' says whether the bag holds every message of every per-step
-    topic. With `live_view`, the live view node (not counted among the readers) and a
-    client of it run beside the rig, and 'live_view' says what the client decoded.
+    topic. With `live_view` 'node', the live view node (not counted among the readers) and a
+    client of it run beside the rig; with 'recorder', the recorder serves the live view to
+    the client; 'live_view' says what the client decoded.
 
     With a sampler, every node process is watched and the result has 'cpu_us_per_step':
     {process: {thread class: CPU us per step}} over CPU_WINDOW of the plant's life.
@@ -132,13 +149,16 @@ def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'def
     # has matched the controller's writer (its ready file), road and plant.
     recorder = analysis = None
     procs = []
-    view = LiveView(logs, observer_env) if live_view else None
+    view = LiveView(logs, observer_env) if live_view == LIVE_VIEW_NODE else None
     if 'recorder' in observers:
         ready = logs / 'recorder.ready'
+        served = {'live_view_port': 0} if live_view == LIVE_VIEW_RECORDER else {}
         recorder = NodeProcess('skyhook_recording', 'recorder_node', logs / 'recorder.log',
                                {'output': str(logs / 'bag'), 'use_sim_time': True, 'ready_file': str(ready),
-                                'ready_topics': ['/damper/command']}, env=observer_env)
+                                'ready_topics': ['/damper/command'], **served}, env=observer_env)
         procs.append(recorder)
+        if served:
+            view = LiveView(logs, server=recorder)
     if 'analysis' in observers:
         analysis = NodeProcess('skyhook_analysis', 'analysis_node', logs / 'analysis.log',
                                {'use_sim_time': True, 'report_dir': ''}, env=observer_env)
@@ -167,7 +187,8 @@ def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'def
     for proc in procs if sampler is not None else ():
         sampler.watch(proc.executable, proc.process.pid)
     if view is not None and sampler is not None:
-        sampler.watch('live_view_node', view.node.process.pid)
+        if view.node is not None:
+            sampler.watch('live_view_node', view.node.process.pid)
         sampler.watch('client (node)', view.client.pid)
     try:
         if not wait_all([plant], timeout_s=60.0 + steps / 100.0):
@@ -175,8 +196,10 @@ def run_rig(steps: int, logs: Path, observers=(), observer_transport: str = 'def
         if analysis is not None:
             analysis.wait(60.0)        # the analysis finishes by itself once the plant has gone
     finally:
-        codes = [p.stop() for p in reversed(procs)][::-1]
-        client_counts = view.stop() if view is not None else None
+        try:        # the client first: the recorder may be its server
+            client_counts = view.stop() if view is not None else None
+        finally:
+            codes = [p.stop() for p in reversed(procs)][::-1]
     if codes[-1] != 0 or not summary.exists():
         raise RuntimeError(f'plant exited with {codes[-1]}:\n' + plant.log_text()[-2000:])
     result = json.loads(summary.read_text())
@@ -280,10 +303,15 @@ def main() -> int:
             f', road every {args.road_sample_period_s * 1e3:g} ms' if args.road_sample_period_s != 0.001 else '')
         variants[name] = (OBSERVERS, 'default', {'clock_every_n': args.clock_every_n,
                                                  'road_sample_period_s': args.road_sample_period_s})
+    live_views = {}     # variant with a live view -> the same rig without one
     if args.live_view:
         live_view_client()
-        variants['closed loop + live view'] = ((), 'default', {'live_view': True})
-        variants['full rig + live view'] = (OBSERVERS, 'default', {'live_view': True})
+        variants['closed loop + live view node'] = ((), 'default', {'live_view': LIVE_VIEW_NODE})
+        variants['full rig + live view node'] = (OBSERVERS, 'default', {'live_view': LIVE_VIEW_NODE})
+        variants['full rig, recorder serving the live view'] = (OBSERVERS, 'default',
+                                                                 {'live_view': LIVE_VIEW_RECORDER})
+        live_views = {'closed loop + live view node': 'closed loop', 'full rig + live view node': 'full rig',
+                      'full rig, recorder serving the live view': 'full rig'}
     if args.rt_priority:
         rt = {'rt_priority': args.rt_priority, 'rt_threads': args.rt_threads}
         variants[f'closed loop, FIFO {args.rt_priority}'] = ((), 'default', rt)
@@ -324,14 +352,13 @@ def main() -> int:
         print(f'median of {args.repeats}: {name} {statistics.median(values):.0f} steps/s against the {reference}\'s '
               f'{loop:.0f}: {statistics.median(values) / loop:.0%}; median of the runs\' ratios {paired:.0%}'
               + (' (target >= 80 %)' if name.startswith('full rig') else ''))
-    for name, values in rates.items():
-        if name.endswith(' + live view'):
-            # the live view's own cost: each run against the same rig without it, in the same round
-            without = rates[name.removesuffix(' + live view')]
-            paired = [v / ref for v, ref in zip(values, without)]
-            print(f'median of {args.repeats}: {name} against the {name.removesuffix(" + live view")} without it: '
-                  f'{statistics.median(values) / statistics.median(without):.0%}; median of the runs\' ratios '
-                  f'{statistics.median(paired):.0%} (rounds: {" / ".join(f"{r:.0%}" for r in paired)})')
+    for name, reference in live_views.items():
+        # the live view's own cost: each run against the same rig without it, in the same round
+        values, without = rates[name], rates[reference]
+        paired = [v / ref for v, ref in zip(values, without)]
+        print(f'median of {args.repeats}: {name} against the {reference} without a live view: '
+              f'{statistics.median(values) / statistics.median(without):.0%}; median of the runs\' ratios '
+              f'{statistics.median(paired):.0%} (rounds: {" / ".join(f"{r:.0%}" for r in paired)})')
     if args.rt_priority:
         fifo = statistics.median(rates[f'closed loop, FIFO {args.rt_priority}'])
         normal = statistics.median(rates['closed loop'])

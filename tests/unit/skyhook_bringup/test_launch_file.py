@@ -153,7 +153,7 @@ def test_a_loop_node_that_fails_shuts_the_rig_down_and_says_which(launch_file):
 
 
 def test_live_view_starts_the_live_view_beside_the_rig_with_its_port(launch_file):
-    nodes, _ = _run(launch_file)
+    nodes, params = _run(launch_file)
     assert 'live_view_node' not in nodes
     for argument, port in (('true', 8765), ('9000', 9000)):
         nodes, params = _run(launch_file, live_view=argument)
@@ -163,6 +163,15 @@ def test_live_view_starts_the_live_view_beside_the_rig_with_its_port(launch_file
         assert {'road_node', 'plant_node', 'controller_node', 'analysis_node'} < set(nodes)
     with pytest.raises(ValueError, match='live_view'):
         _run(launch_file, live_view='eighty')
+
+
+def test_live_view_of_a_recording_rig_is_served_by_the_recorder(launch_file):
+    nodes, params = _run(launch_file, record='true', bag='bag')
+    assert params['recorder'].get('live_view_port', -1) == -1, 'no live view unless asked'
+    nodes, params = _run(launch_file, record='true', bag='bag', live_view='9000')
+    assert 'live_view_node' not in nodes and 'recorder_node' in nodes
+    assert params['recorder']['live_view_port'] == 9000
+    assert 'live_view' not in params
 
 
 def test_a_namespace_moves_every_node_and_remaps_the_clock_inside_it(launch_file):

@@ -145,8 +145,8 @@ def test_dwells_that_end_when_measured_need_the_analysis_and_a_lockstep_plant(tm
 
 
 def test_the_launchers_live_view_option_and_its_parameters():
-    from skyhook_bringup.launcher import _live_view_parameters, parse_args
-    from skyhook_bringup.rig_plan import default_config_path
+    from skyhook_bringup.launcher import _live_view_note, parse_args
+    from skyhook_bringup.rig_plan import default_config_path, live_view_parameters, recorder_live_view
     assert parse_args([]).live_view is None
     assert parse_args(['--live-view']).live_view == 8765
     assert parse_args(['--live-view', '9001']).live_view == 9001
@@ -156,10 +156,17 @@ def test_the_launchers_live_view_option_and_its_parameters():
     plan = plan_rig(params, {'live_view': {'decimate_per_step': 5}})
     assert 'live_view' not in [spec.name for spec in plan.nodes], 'beside the rig: no reader counts'
     assert plan.params['plant']['min_state_subscribers'] == plan_rig(params).params['plant']['min_state_subscribers']
-    assert _live_view_parameters(plan.params, 9001) == {'decimate_per_step': 5, 'port': 9001, 'use_sim_time': True}
-    assert _live_view_parameters(plan_rig(params).params, 8765) == {'port': 8765, 'use_sim_time': True}
+    assert live_view_parameters(plan.params, 9001) == {'decimate_per_step': 5, 'port': 9001, 'use_sim_time': True}
+    assert live_view_parameters(plan_rig(params).params, 8765) == {'port': 8765, 'use_sim_time': True}
     with pytest.raises(LaunchError, match='decimate_per_stepp'):
-        _live_view_parameters(plan_rig(params, {'live_view': {'decimate_per_stepp': 5}}).params, 8765)
+        live_view_parameters(plan_rig(params, {'live_view': {'decimate_per_stepp': 5}}).params, 8765)
+    # a rig that records: the recorder serves it, with the live view's port and decimation
+    assert recorder_live_view(live_view_parameters(plan.params, 9001)) == {'live_view_port': 9001,
+                                                                           'live_view_decimate_per_step': 5}
+    assert recorder_live_view(live_view_parameters(plan_rig(params).params, 0)) == {'live_view_port': 0}
+    assert _live_view_note(9001, True) == 'served by the recorder on ws://127.0.0.1:9001 (logs/recorder.log)'
+    assert _live_view_note(0, False) == ('served by live_view_node beside the rig on a free port of 127.0.0.1 '
+                                         '(logs/live_view.log)')
 
 
 def test_config_takes_a_path_or_a_shipped_preset_and_every_preset_plans():

@@ -7,6 +7,7 @@ Starts the same nodes from the same parameter file as the project's launcher
     ros2 launch skyhook_bringup rig.launch.py delay_model:=passive profile:=harmonic freq_hz:=1.3
     ros2 launch skyhook_bringup rig.launch.py freqs_hz:="[1.0, 1.3, 5.0]" record:=true bag:=/tmp/run1
     ros2 launch skyhook_bringup rig.launch.py live_view:=true     # Foxglove app: ws://localhost:8765
+    ros2 launch skyhook_bringup rig.launch.py record:=true live_view:=true   # served by the recorder
     ros2 launch skyhook_bringup rig.launch.py namespace:=/rig2 tau_s:=0.02   # a second rig in the same domain
 The analysis node writes its report into report_dir when the plant has finished; then
 the launch shuts down (the recorder, if any, finalizes its bag).
@@ -37,9 +38,11 @@ from skyhook_bringup.rig_plan import (
     ROAD,
     config_path,
     delay_model_overrides,
+    live_view_parameters,
     load_parameters,
     plan_rig,
     realtime_overrides,
+    recorder_live_view,
 )
 from skyhook_common.delay_models import MODEL_NAMES
 from skyhook_common.topics import CLOCK, in_namespace, normalize_namespace
@@ -61,7 +64,8 @@ ARGUMENTS = [
     ('record', 'false', 'record every rig topic with the recorder: true | false'),
     ('bag', 'skyhook_rig_bag', 'bag directory the recorder writes (must not exist)'),
     ('observer_transport', 'default', 'DDS transport of the recorder and the analysis: default | udp'),
-    ('live_view', 'false', 'serve the rig to the Foxglove app (live_view_node): false | true (port 8765) | a port'),
+    ('live_view', 'false', 'serve the rig to the Foxglove app: false | true (port 8765) | a port; by the recorder '
+                           'with record:=true, else by live_view_node'),
     ('report_dir', 'skyhook_rig_report', 'where the analysis node writes report.md, CSV, PNG ("" = no report)'),
     ('rt_priority', '0', 'SCHED_FIFO priority of the loop nodes (road, plant, controller; 0 = normal scheduling)'),
     ('rt_cpus', '', 'CPUs to pin the loop nodes to, e.g. "1" ("" = no pinning)'),
@@ -142,6 +146,10 @@ def _nodes(context):
     plan = plan_rig(load_parameters(config_path(arg['config'])), overrides, record=record, bounded=False)
     if float(arg['duration_s']) > 0:
         plan.params['plant']['duration_s'] = float(arg['duration_s'])
+    live_view_port = _live_view_port(arg['live_view'])
+    live_view = live_view_parameters(plan.params, live_view_port) if live_view_port is not None else None
+    if live_view is not None and record:    # the recorder takes every message anyway: no extra reader
+        plan.params['recorder'].update(recorder_live_view(live_view))
     merged_dir = Path(tempfile.mkdtemp(prefix='skyhook_rig_'))
     namespace = normalize_namespace(arg['namespace'])
     merged = plan.write(merged_dir / 'params.yaml', namespace)
@@ -150,6 +158,9 @@ def _nodes(context):
     # The nodes read the file at start-up; it goes with the launch.
     nodes = [RegisterEventHandler(OnShutdown(on_shutdown=lambda event, context: shutil.rmtree(merged_dir, True)))]
     nodes += [LogInfo(msg=f'note: {note}') for note in plan.notes]
+    if live_view is not None:
+        nodes.append(LogInfo(msg=f'live view: served by {"the recorder" if record else LIVE_VIEW.executable} on '
+                                 f'ws://127.0.0.1:{live_view_port}'))
     if record:
         nodes.append(Node(package=RECORDER.package, executable=RECORDER.executable, name=RECORDER.name,
                           output='screen', parameters=[merged], additional_env=observer_env,
@@ -168,12 +179,10 @@ def _nodes(context):
         *_watched(Node(package=PLANT.package, executable=PLANT.executable, name=PLANT.name, output='screen',
                        parameters=[merged], **placed), PLANT.name),
     ]
-    live_view = _live_view_port(arg['live_view'])
-    if live_view is not None:
+    if live_view is not None and not record:
         # Beside the rig: it joins once the run has started and is stopped with the launch.
         nodes.append(Node(package=LIVE_VIEW.package, executable=LIVE_VIEW.executable, name=LIVE_VIEW.name,
-                          output='screen', parameters=[merged, {'port': live_view, 'use_sim_time': True}],
-                          additional_env=observer_env, **placed))
+                          output='screen', parameters=[merged, live_view], additional_env=observer_env, **placed))
     if plan.with_controller:
         nodes += _watched(Node(package=CONTROLLER.package, executable=CONTROLLER.executable, name=CONTROLLER.name,
                                output='screen', parameters=[merged], **placed), CONTROLLER.name)

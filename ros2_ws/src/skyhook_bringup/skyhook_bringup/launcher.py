@@ -35,16 +35,16 @@ from skyhook_bringup.rig_plan import (
     RECORDER,
     ROAD,
     LaunchError,
-    check_node_parameters,
     config_path,
-    declared_only,
     default_config_path,
     delay_model_overrides,
     ends_when_measured,
+    live_view_parameters,
     load_parameters,
     namespace_remappings,
     plan_rig,
     realtime_overrides,
+    recorder_live_view,
 )
 from skyhook_common.delay_models import MODEL_NAMES
 from skyhook_common.realtime import AUTO_PRIORITY, RT_THREADS, fifo_permitted
@@ -189,7 +189,8 @@ def parse_args(argv):
                              'machine, see docs/benchmarks.md)')
     parser.add_argument('--live-view', type=_port, nargs='?', const=LIVE_VIEW_PORT, default=None, metavar='PORT',
                         help=f'serve the rig live to the Foxglove app on ws://127.0.0.1:PORT (default '
-                             f'{LIVE_VIEW_PORT}): the live view node, beside the rig; the loop never waits for it')
+                             f'{LIVE_VIEW_PORT}): served by the recorder, or with --no-record by the live view '
+                             'node beside the rig; the loop never waits for it')
     parser.add_argument('--controller-restarts', type=int, default=0, metavar='N',
                         help='restart a controller that dies during the run, up to N times (HIL: the plant '
                              'damps on its fail-safe meanwhile); default 0: a dead node ends the run')
@@ -331,7 +332,7 @@ def run(args, stops: StopRequests) -> int:
     link_options = _link_options(args)
     plan = plan_rig(load_parameters(config), overrides, record=record)
     params, specs, duration_s, with_controller = plan.params, plan.nodes, plan.duration_s, plan.with_controller
-    live_view_params = _live_view_parameters(params, args.live_view) if args.live_view is not None else None
+    live_view_params = live_view_parameters(params, args.live_view) if args.live_view is not None else None
 
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
@@ -345,6 +346,8 @@ def run(args, stops: StopRequests) -> int:
         params['recorder'].update({'output': str(bag), 'use_sim_time': True, 'ready_file': str(ready_file)})
         if with_controller:
             params['recorder']['ready_topics'] = ['/damper/command']
+        if live_view_params is not None:     # the recorder takes every message anyway: no extra reader
+            params['recorder'].update(recorder_live_view(live_view_params))
     params['analysis'].setdefault('report_dir', str(out.resolve()))
     params['analysis'].setdefault('use_sim_time', True)
     if link_options is not None:
@@ -354,6 +357,8 @@ def run(args, stops: StopRequests) -> int:
     link = _open_link(link_options, out) if link_options is not None else None
     for note in plan.notes:
         print(f'note: {note}', file=sys.stderr)
+    if live_view_params is not None:
+        print(f'live view: {_live_view_note(args.live_view, record)}', file=sys.stderr)
     measured = ' at most, its dwells ending when measured' if ends_when_measured(params[ROAD.name]) else ''
     print(f'skyhook rig: {config} -> {out}  (ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]}, '
           f'{"namespace " + args.namespace + ", " if args.namespace else ""}'
@@ -374,7 +379,7 @@ def run(args, stops: StopRequests) -> int:
     live_view = None
     live_view_lost = False
     try:
-        if args.live_view is not None:
+        if live_view_params is not None and not record:
             live_view = _start_live_view(live_view_params, out, OBSERVER_TRANSPORT_ENV[args.observer_transport],
                                          remappings)
         for spec in specs:
@@ -456,17 +461,12 @@ def run(args, stops: StopRequests) -> int:
     return 0
 
 
-def _live_view_parameters(params: dict, port: int) -> dict:
-    """The live view's parameters (--live-view): its section of the configuration and `-p live_view:...`,
-    checked as the rig's nodes' are, with `port` and sim time.
-
-    Raises:
-        LaunchError: a name the live view does not declare.
-    """
-    shared = params.get('**', {})
-    values = dict(params.get(LIVE_VIEW.name, shared))
-    check_node_parameters(LIVE_VIEW.name, values, shared)
-    return {**declared_only(LIVE_VIEW.name, values), 'port': port, 'use_sim_time': True}
+def _live_view_note(port: int, record: bool) -> str:
+    """Which process serves the live view, and where (the launcher's log)."""
+    where = f'ws://127.0.0.1:{port}' if port else 'a free port of 127.0.0.1'
+    if record:
+        return f'served by the recorder on {where} (logs/{RECORDER.name}.log)'
+    return f'served by {LIVE_VIEW.executable} beside the rig on {where} (logs/{LIVE_VIEW.name}.log)'
 
 
 def _start_live_view(values: dict, out: Path, env: dict, remappings: dict) -> NodeProcess:

@@ -56,7 +56,8 @@ CONTROLLER = NodeSpec('skyhook_controller', 'controller_node', 'controller')
 RECORDER = NodeSpec('skyhook_recording', 'recorder_node', 'recorder')
 ANALYSIS = NodeSpec('skyhook_analysis', 'analysis_node', 'analysis')
 OBSERVERS = (RECORDER, ANALYSIS)
-#: the Foxglove live view (--live-view): beside the rig, not of it: no reader count, no back-pressure
+#: the Foxglove live view of a rig that does not record (--live-view --no-record): beside the rig, not of
+#: it: no reader count, no back-pressure (a recording rig's recorder serves it: recorder_live_view)
 LIVE_VIEW = NodeSpec('skyhook_recording', 'live_view_node', 'live_view')
 #: the nodes of the closed loop: the ones --rt-priority puts under SCHED_FIFO (observers stay normal)
 LOOP_NODES = (ROAD, PLANT, CONTROLLER)
@@ -303,6 +304,31 @@ def check_node_parameters(node: str, values: dict, shared: Mapping = ()) -> None
         message = (f"unknown parameter '{name}' ({node} declares it only with other settings, "
                    'e.g. another law)')
     raise LaunchError(f'{node}: {message}')
+
+
+def live_view_parameters(params: dict, port: int) -> dict:
+    """The live view's parameters (a launch's live view): its section of `params` (the file's and the
+    overrides'), checked as the rig's nodes' are, with `port` and sim time.
+
+    Raises:
+        LaunchError: a name the live view does not declare.
+    """
+    shared = params.get('**', {})
+    values = dict(params.get(LIVE_VIEW.name, shared))
+    check_node_parameters(LIVE_VIEW.name, values, shared)
+    return {**declared_only(LIVE_VIEW.name, values), 'port': port, 'use_sim_time': True}
+
+
+def recorder_live_view(live_view: Mapping) -> dict:
+    """The recorder's parameters that make it serve the live view of `live_view` (live_view_parameters).
+
+    A rig that records serves its live view from the recorder, which takes every message
+    anyway: no live view node, so no extra reader of every per-step writer.
+    """
+    values = {'live_view_port': live_view['port']}
+    if 'decimate_per_step' in live_view:
+        values['live_view_decimate_per_step'] = live_view['decimate_per_step']
+    return values
 
 
 def plan_rig(params: dict, overrides: Mapping[str, Mapping] = (), record: bool = True,

@@ -45,12 +45,12 @@ class ChannelSpec:
 
 
 def channel_specs(topic_types=None) -> tuple[ChannelSpec, ...]:
-    """A ChannelSpec per topic of `topic_types` ({topic: 'pkg/msg/Type'}; default every rig topic).
+    """A ChannelSpec per topic of `topic_types` ({topic: 'pkg/msg/Type'}; None: every rig topic).
 
     Raises:
         BagError: a type is unknown.
     """
-    items = (topic_types or RIG_TOPIC_TYPES).items()
+    items = (RIG_TOPIC_TYPES if topic_types is None else topic_types).items()
     return tuple(ChannelSpec(topic, msgtype, message_type(msgtype).definition) for topic, msgtype in items)
 
 

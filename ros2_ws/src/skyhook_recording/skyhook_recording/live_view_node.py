@@ -1,11 +1,16 @@
 """Live view node: serves the running rig to the Foxglove app over the Foxglove WebSocket protocol.
 
 Subscribes to the rig's topics raw (serialized, no re-encoding) as the recorder does and
-hands each message's CDR bytes to a foxglove-sdk WebSocket server on 127.0.0.1, one
-channel per topic with the type's ros2msg definition as schema, stamped with the log
-time the recorder would give it (config.LogClock): the app decodes and shows them as it
-does a bag. Every `decimate_per_step`-th message of the per-step topics goes out, every
-message of the others (live_view.Decimator).
+hands each message's CDR bytes to the live view's server (live_server.LiveServer: a
+foxglove-sdk WebSocket server on 127.0.0.1, one channel per topic with the type's
+ros2msg definition as schema), stamped with the log time the recorder would give it
+(config.LogClock): the app decodes and shows them as it does a bag. Every
+`decimate_per_step`-th message of the per-step topics goes out, every message of the
+others (live_view.Decimator), decided as each is taken.
+
+For a rig without a recorder, or a viewer beside a running rig: a recorder serves the
+same view itself (its live_view_port) without this node's extra reader of every
+per-step writer.
 
 An observer that takes no part in the rig: it is not among the readers the plant and
 the road wait for before step 0 (it subscribes to the per-step topics once the rig's run
@@ -19,8 +24,6 @@ from __future__ import annotations
 import sys
 import time
 
-import foxglove
-from foxglove.websocket import Capability
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -29,14 +32,8 @@ from skyhook_common.ros import DirectReader, ServiceResponder, drop_time_source_
 from skyhook_common.topics import DIAGNOSTICS, relative
 from skyhook_recording import BagError
 from skyhook_recording.config import LATCHED_TOPICS, LogClock, Received, time_rule
-from skyhook_recording.live_view import (
-    HOST,
-    MESSAGE_ENCODING,
-    SCHEMA_ENCODING,
-    Decimator,
-    channel_specs,
-    rig_running,
-)
+from skyhook_recording.live_server import LiveServer, LiveServerError
+from skyhook_recording.live_view import channel_specs, rig_running
 from skyhook_recording.parameters import LIVE_VIEW as PARAMETERS
 from skyhook_recording.recorder_node import RecorderError, message_class
 
@@ -53,33 +50,15 @@ class LiveViewError(Exception):
 
 
 class _Topic:
-    def __init__(self, name: str, msgtype: str, channel):
+    def __init__(self, name: str, msgtype: str):
         self.name = name
         self.msgtype = msgtype
-        self.channel = channel
         self.time_rule = time_rule(name, msgtype)
         self.subscription = None
-        self.sent = 0
-        self.latest = None       # latched topics: (log time, data), sent again to each new subscriber
-
-
-class _Subscriptions:
-    """foxglove ServerListener: notes the channels a client subscribes to (called from the server's thread)."""
-
-    def __init__(self):
-        self.new: list[int] = []
-        self.clients: set[int] = set()
-
-    def on_subscribe(self, client, channel) -> None:
-        self.clients.add(client.id)
-        self.new.append(channel.id)
-
-    def on_unsubscribe(self, client, channel) -> None:
-        """Nothing to do: the server stops sending that channel to that client."""
 
 
 class LiveView(Node):
-    """Serves the rig's topics over the Foxglove WebSocket protocol."""
+    """Serves the rig's topics over the Foxglove WebSocket protocol (live_server.LiveServer)."""
 
     def __init__(self, stop):
         super().__init__('live_view')
@@ -87,48 +66,28 @@ class LiveView(Node):
         self._stop = stop
         p = PARAMETERS.declare(self)
         refuse_unknown_parameters(self)
-        self.decimator = Decimator(p['decimate_per_step'])
-        self.sim_time = bool(self.get_parameter('use_sim_time').value)
-        self.clock = LogClock(self.sim_time)
+        sim_time = bool(self.get_parameter('use_sim_time').value)
+        self.clock = LogClock(sim_time)
         try:
-            specs = channel_specs()
-            for spec in specs:
-                message_class(spec.msgtype)
-        except (BagError, RecorderError) as exc:
+            self.topics = {spec.topic: _Topic(spec.topic, spec.msgtype) for spec in channel_specs()}
+            for topic in self.topics.values():
+                message_class(topic.msgtype)
+            self.server = LiveServer(p['port'], p['decimate_per_step'], sim_time)
+        except (BagError, RecorderError, LiveServerError) as exc:
             raise LiveViewError(str(exc)) from None
-        self.foxglove_context = foxglove.Context()
-        self.topics: dict[str, _Topic] = {}
-        for spec in specs:
-            schema = foxglove.Schema(name=spec.msgtype, encoding=SCHEMA_ENCODING, data=spec.schema_data)
-            channel = foxglove.Channel(spec.topic, schema=schema, message_encoding=MESSAGE_ENCODING,
-                                       context=self.foxglove_context)
-            self.topics[spec.topic] = _Topic(spec.topic, spec.msgtype, channel)
-        self._by_channel = {topic.channel.id(): topic for topic in self.topics.values()}
-        self.listener = _Subscriptions()
-        try:
-            self.server = foxglove.start_server(
-                name='skyhook rig', host=HOST, port=p['port'], context=self.foxglove_context,
-                capabilities=[Capability.Time] if self.sim_time else [], supported_encodings=[MESSAGE_ENCODING],
-                server_listener=self.listener)
-        except RuntimeError as exc:
-            raise LiveViewError(f'cannot serve on {HOST}:{p["port"]}: {exc}') from None
         self.joined = False      # subscribed to the per-step topics (once the rig's run has started)
         for topic in self.topics.values():
-            if not self.decimator.is_per_step(topic.name):
+            if not self.server.decimator.is_per_step(topic.name):
                 self._subscribe(topic)
         self.taken = 0
-        self._sent_time_ns = -1
         self._last_status = time.monotonic()
-        self.get_logger().info(
-            f'serving {len(self.topics)} rig topics on ws://{HOST}:{self.server.port} (Foxglove WebSocket, '
-            f'CDR); 1 in {self.decimator.every} messages of the per-step topics; time: '
-            f'{"sim time (/clock)" if self.sim_time else "wall time of receipt"}')
+        self.get_logger().info(self.server.describe())
 
     def _subscribe(self, topic: _Topic) -> None:
         if topic.name in LATCHED_TOPICS:
             qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        elif self.decimator.is_per_step(topic.name):
+        elif self.server.decimator.is_per_step(topic.name):
             qos = QoSProfile(depth=PER_STEP_DEPTH, reliability=ReliabilityPolicy.BEST_EFFORT,
                              history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
         else:
@@ -158,20 +117,20 @@ class LiveView(Node):
                     reader = DirectReader(self, subscribed)
                 reader.wait(WAIT_TIMEOUT_S)
                 taken = self._round()
-                self._resend_latched()
+                self.server.tick(self.clock.sim_time_ns)
                 self._status()
                 if taken:
                     time.sleep(BATCH_PERIOD_S)
         finally:
             self.server.stop()
-        sent = ', '.join(f'{t.name} {t.sent}' for t in self.topics.values() if t.sent)
-        self.get_logger().info(f'live view done: {self.taken} messages taken, sent {sent or "none"}')
+        self.get_logger().info(f'live view done: {self.taken} messages taken, sent {self.server.sent_summary()}')
         return 0
 
     def _take(self, topic: _Topic, out: list[Received]) -> int:
+        """Take what waits on one subscription; keep (as Received) what the decimation sends."""
         subscription = topic.subscription
         handle, msg_type = subscription.handle, subscription.msg_type
-        name, rule, keep = topic.name, topic.time_rule, self.decimator.keep
+        name, rule, keep = topic.name, topic.time_rule, self.server.keep
         count = 0
         with handle:
             while count < TAKE_BATCH:
@@ -198,33 +157,18 @@ class LiveView(Node):
             taken += self._take(clock, batch)
         self.taken += taken
         for log_time_ns, message in self.clock.order(batch):
-            topic = self.topics[message.topic]
-            topic.channel.log(message.data, log_time=log_time_ns)
-            topic.sent += 1
-            if topic.name in LATCHED_TOPICS:
-                topic.latest = (log_time_ns, message.data)
-            elif not self.joined and topic.name == DIAGNOSTICS and rig_running(message.data):
+            self.server.send(message.topic, message.data, log_time_ns)
+            if not self.joined and message.topic == DIAGNOSTICS and rig_running(message.data):
                 self._join()
-        if self.sim_time and self.clock.sim_time_ns > self._sent_time_ns:
-            self._sent_time_ns = self.clock.sim_time_ns
-            self.server.broadcast_time(self._sent_time_ns)
         return taken
-
-    def _resend_latched(self) -> None:
-        """A client that subscribes to a latched topic gets its message, as a transient-local reader would."""
-        while self.listener.new:
-            topic = self._by_channel.get(self.listener.new.pop())
-            if topic is not None and topic.latest is not None:
-                log_time_ns, data = topic.latest
-                topic.channel.log(data, log_time=log_time_ns)
 
     def _status(self) -> None:
         now = time.monotonic()
         if now - self._last_status < STATUS_PERIOD_S:
             return
         self._last_status = now
-        self.get_logger().info(f'{self.taken} messages taken, {sum(t.sent for t in self.topics.values())} sent; '
-                               f'{len(self.listener.clients)} client(s) so far')
+        self.get_logger().info(f'{self.taken} messages taken, {sum(self.server.sent.values())} sent; '
+                               f'{self.server.clients} client(s) so far')
 
 
 def main(args=None) -> int:

@@ -6,6 +6,7 @@ compression names against the writer's.
 
 from __future__ import annotations
 
+from skyhook_common import topics as rig
 from skyhook_common.parameters import Parameter, ParameterSpec
 from skyhook_common.topics import CLOCK, RIG_QOS_DEPTH
 
@@ -13,6 +14,9 @@ from .metadata import COMPRESSIONS, DEFAULT_CHUNK_SIZE_BYTES, MIN_CHUNK_SIZE_BYT
 
 POSITIVE = {'minimum': 0.0, 'exclusive_minimum': True}
 NON_NEGATIVE = {'minimum': 0.0}
+#: the live view's default decimation (live_view_node and the recorder): 1 in 10 messages of the per-step topics
+DECIMATE_PER_STEP = 10
+PER_STEP_NOTE = ', '.join((rig.ROAD_PROFILE, rig.PLANT_STATE, rig.PLANT_SIGNALS, rig.DAMPER_COMMAND, CLOCK))
 
 RECORDER = ParameterSpec('recorder', [
     Parameter('output', '', 'bag directory to create (must not exist)', checked_by='a new directory'),
@@ -26,6 +30,10 @@ RECORDER = ParameterSpec('recorder', [
     Parameter('discover', False, 'also record every other topic on the graph'),
     Parameter('ready_file', '', 'file written once the subscriptions exist ("" = none)'),
     Parameter('ready_topics', ('',), 'topics whose publishers must be matched before the ready file is written'),
+    Parameter('live_view_port', -1, 'also serve the recorded rig topics to the Foxglove app, as live_view_node does, '
+              'on this TCP port of 127.0.0.1 (-1: no live view; 0: a free port, logged)', minimum=-1, maximum=65535),
+    Parameter('live_view_decimate_per_step', DECIMATE_PER_STEP, 'with live_view_port: send every N-th message of '
+              f'the per-step topics ({PER_STEP_NOTE}; 1 = every one); the other topics whole', minimum=1),
 ])
 
 REPLAY = ParameterSpec('replay', [
@@ -53,7 +61,6 @@ REPLAY = ParameterSpec('replay', [
 LIVE_VIEW = ParameterSpec('live_view', [
     Parameter('port', 8765, 'TCP port of the Foxglove WebSocket server, on 127.0.0.1 only (0: a free port, '
               'logged)', minimum=0, maximum=65535),
-    Parameter('decimate_per_step', 10, 'send every N-th message of the per-step topics (/road/profile, '
-              '/plant/state, /plant/signals, /damper/command, /clock; 1 = every one); the other topics whole',
-              minimum=1),
+    Parameter('decimate_per_step', DECIMATE_PER_STEP, 'send every N-th message of the per-step topics '
+              f'({PER_STEP_NOTE}; 1 = every one); the other topics whole', minimum=1),
 ])

@@ -11,6 +11,10 @@ Convention "wait for recorder": start the recorder first and start the rig once 
 recorder is ready: its `ready_file` exists (written after its subscriptions are
 created, removed when it stops) and the rig's publishers see its subscriptions
 (`get_subscription_count()`); see docs/recording.md.
+
+With `live_view_port` it also serves the rig topics it records to the Foxglove app, as
+live_view_node does (live_server.LiveServer: same channels, decimation and log times),
+from the messages it takes anyway: no extra reader of the rig's writers.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import importlib
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -32,6 +37,7 @@ from skyhook_recording import BagError, BagWriter, OfferedQos, leading_time_ns, 
 from skyhook_recording.config import (
     IGNORED_TOPICS,
     LATCHED_TOPICS,
+    RIG_TOPIC_TYPES,
     LogClock,
     Received,
     RecorderConfig,
@@ -39,6 +45,9 @@ from skyhook_recording.config import (
     time_rule,
 )
 from skyhook_recording.parameters import RECORDER as PARAMETERS
+
+if TYPE_CHECKING:
+    from skyhook_recording.live_server import LiveServer
 
 TAKE_BATCH = 2000          # messages taken from one subscription per round (bounds memory)
 WAIT_TIMEOUT_S = 0.1       # how often the loop checks for a stop request
@@ -125,9 +134,15 @@ class Recorder(Node):
             message_class(msgtype)
         self.clock = LogClock(self.get_parameter('use_sim_time').value)
         self.gaps = SequenceGaps()
-        self.writer = BagWriter(self.config.output, chunk_size_bytes=self.config.chunk_size_bytes,
-                                compression=self.config.compression)
-        self.writer.open()
+        self.live = self._live_view(p['live_view_port'], p['live_view_decimate_per_step'])
+        try:
+            self.writer = BagWriter(self.config.output, chunk_size_bytes=self.config.chunk_size_bytes,
+                                    compression=self.config.compression)
+            self.writer.open()
+        except BaseException:
+            if self.live is not None:
+                self.live.stop()
+            raise
         self.topics: dict[str, _Topic] = {}
         for name, msgtype in self.config.topics:
             self._subscribe(name, msgtype)
@@ -139,8 +154,27 @@ class Recorder(Node):
         self.failed: str | None = None
         self.get_logger().info(f'recording {len(self.topics)} topics into {self.writer.path} '
                                f'(log time: {LOG_TIME_NOTE[self.clock.use_sim_time]})')
+        if self.live is not None:
+            self.get_logger().info(f'live view: {self.live.describe()}')
         self._ready = False
         self._check_ready()
+
+    def _live_view(self, port: int, decimate_per_step: int) -> LiveServer | None:
+        """The live view's server (port -1: none), serving the recorded rig topics of the rig's types.
+
+        Imported here: a recorder without it does not load the Foxglove SDK (its memory).
+
+        Raises:
+            RecorderError: the port cannot be bound (before the bag exists).
+        """
+        if port < 0:
+            return None
+        from skyhook_recording.live_server import LiveServer, LiveServerError
+        served = {name: msgtype for name, msgtype in self.config.topics if RIG_TOPIC_TYPES.get(name) == msgtype}
+        try:
+            return LiveServer(port, decimate_per_step, self.clock.use_sim_time, served)
+        except LiveServerError as exc:
+            raise RecorderError(f'live view: {exc}') from None
 
     def _check_ready(self) -> None:
         """Write the ready file once every ready_topics topic has a matched publisher."""
@@ -191,6 +225,8 @@ class Recorder(Node):
             return EXIT_RUNTIME_FAILURE
         finally:
             self._unready()
+            if self.live is not None:
+                self.live.stop()
         self._finish()
         return 0
 
@@ -224,14 +260,20 @@ class Recorder(Node):
                 self.gaps.lost.pop(name, None)
                 self.gaps.before_first.pop(name, None)
         newest_state = None
+        live = self.live
+        offer = live.offer if live is not None else None    # it decimates before it touches the server
         for log_time_ns, message in self.clock.order(batch):
             topic = self.topics[message.topic]
             if topic.bag_id is None:
                 topic.bag_id = self._add_to_bag(topic)
             self.gaps.see(topic.name, message.sequence, topic.single_publisher)
             self.writer.write(topic.bag_id, log_time_ns, message.data, message.source_ns, message.sequence)
+            if offer is not None:
+                offer(message.topic, message.data, log_time_ns, message.sequence)
             if message.topic == PLANT_STATE:
                 newest_state = message.data
+        if live is not None:
+            live.tick(self.clock.sim_time_ns)
         if newest_state is not None:     # the progress report needs the round's newest state only
             self._note_state(newest_state)
         return len(batch)
@@ -289,6 +331,9 @@ class Recorder(Node):
         counts = ', '.join(f'{k} {v}' for k, v in self.writer.topic_counts().items())
         self.get_logger().info(f'bag {self.writer.path} closed: {self.writer.message_count} messages '
                                f'({counts}); {self.gaps.total} lost')
+        if self.live is not None:
+            self.get_logger().info(f'live view done: sent {self.live.sent_summary()}; '
+                                   f'{self.live.clients} client(s)')
         if self.clock.bad_stamps or self.clock.bad_clocks:
             self.get_logger().warning(f'{self.clock.bad_stamps} stamped messages with a negative or unreadable '
                                       f'stamp and {self.clock.bad_clocks} such /clock messages were logged '
