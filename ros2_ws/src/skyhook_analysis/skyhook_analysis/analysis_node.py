@@ -477,7 +477,7 @@ class AnalysisNode(Node):
                   ('realized_delay_s', f'{self._delay.realized_delay_s:.6f}'),
                   *self._applied_status(),
                   ('buffered_samples', a.buffered_samples if a else sum(map(len, self._pending.values())))]
-        values += [('second_publishers', ' '.join(self._publisher_check.topics) or 'none')]
+        values += [('second_publishers', self._publisher_check.status_value)]
         values += [(f'received {t}', n) for t, n in self._received.items()]
         values += [(f'repeated {t}', n) for t, n in self._repeated.items() if n]
         return values + self._rejects.as_key_values()
@@ -543,9 +543,8 @@ class AnalysisNode(Node):
         flush_publishers([self._dwell_pub, self._ride_pub, self._config_pub, self._verdict_pub],
                          logger=self.get_logger())
         status = self._publisher_check.exit_code(0)
-        second = f'; {self._publisher_check.message} (exit {status})' if status else ''
         self.get_logger().info(f'analysis done ({end_reason or "stopped by " + self._stop.signal_name}): '
-                               f'{len(self._results)} dwells measured{second}')
+                               f'{len(self._results)} dwells measured{self._publisher_check.closing_note(status)}')
         if self._report_dir:
             self._await_precompile()
             config = dataclasses.replace(self._config, dwell_verdicts_ns=tuple(self.measured_at_ns))
@@ -556,7 +555,7 @@ class AnalysisNode(Node):
                                   received=dict(self._received),
                                   repeated={t: n for t, n in self._repeated.items() if n}, rejected=self._rejects.total,
                                   node_status={**self.node_status, ANALYSIS_STATUS: {
-                                      'second_publishers': ' '.join(self._publisher_check.topics) or 'none'}},
+                                      'second_publishers': self._publisher_check.status_value}},
                                   extent=self._run_extent(end_reason),
                                   applied=self._applied, failsafe_events=self._failsafe_events)
             self.get_logger().info(f'report: {report}')

@@ -60,14 +60,22 @@ class PublisherCheck:
         """A second publisher seen on `topic` for the first time (message number `number`)."""
         self.topics.append(topic)
         self._logger.error(f'second publisher on {topic}: the messages of two publishers interleave (publication '
-                           f'sequence number {number} continues a run other than the last message\'s); their '
-                           f'messages are checked as any other, and the node exits with code '
-                           f'{EXIT_SECOND_PUBLISHER} at the end of its run')
+                           f'sequence number {number} continues a run other than the last message\'s); the node '
+                           f'exits with code {EXIT_SECOND_PUBLISHER} at the end of its run')
 
     @property
     def message(self) -> str:
         """'second publisher on <topics>' (a diagnostics message), or '' if none was seen."""
         return f'second publisher on {", ".join(self.topics)}' if self.topics else ''
+
+    @property
+    def status_value(self) -> str:
+        """The topics with a second publisher, space-separated, or 'none' (a diagnostics value)."""
+        return ' '.join(self.topics) or 'none'
+
+    def closing_note(self, status: int) -> str:
+        """'; second publisher on <topics> (exit <status>)' for the node's closing line, or ''."""
+        return f'; {self.message} (exit {status})' if self.topics else ''
 
     def exit_code(self, status: int) -> int:
         """The node's exit code: its run's, else EXIT_SECOND_PUBLISHER if a second publisher was seen."""

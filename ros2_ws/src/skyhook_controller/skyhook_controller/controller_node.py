@@ -186,10 +186,9 @@ class ControllerNode(Node):
         # What the recorder and the analysis have not acknowledged yet must not go with this process.
         flush_publishers([self.command_pub, self.diagnostics_pub.publisher], logger=self.get_logger())
         status = self.publisher_check.exit_code(0)
-        second = f'; {self.publisher_check.message} (exit {status})' if status else ''
         self.get_logger().info(f'controller done ({end_reason or "stopped by " + stop.signal_name}): '
                                f'{self.received} states, {self.sent} commands, {self.superseded} superseded, '
-                               f'{self.rejects.total} rejected{second}')
+                               f'{self.rejects.total} rejected{self.publisher_check.closing_note(status)}')
         return status
 
     def process(self, raw: bytes):
@@ -366,7 +365,7 @@ class ControllerNode(Node):
             ('states_repeated', self.repeated),
             ('restarts', self.restarts),
             ('states_rejected', self.rejects.total),
-            ('second_publishers', ' '.join(self.publisher_check.topics) or 'none'),
+            ('second_publishers', self.publisher_check.status_value),
             ('injected_drops', self.core.queue.dropped),
             ('state_age_last_s', repr(self.age_last_s)),
             ('state_age_max_s', repr(self.age_max_s)),

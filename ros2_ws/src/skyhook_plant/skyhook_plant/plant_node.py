@@ -296,7 +296,7 @@ class PlantNode(Node):
         values += [('live_changes', '; '.join(self._live_changes) or 'none')]
         values += [('clock_publishers', self.count_publishers(self._clock_pub.topic_name)),
                    ('command_publishers', self._command_sub.get_publisher_count()),
-                   ('second_publishers', ' '.join(self._publisher_check.topics) or 'none')]
+                   ('second_publishers', self._publisher_check.status_value)]
         return values + self._realtime.status_values() + self._rejects.as_key_values()
 
     def _publish_diagnostics(self) -> None:
@@ -340,7 +340,7 @@ class PlantNode(Node):
         self._parameter_announcer.announce()
         flush_publishers([self._clock_pub, self._state_pub, self._signals_pub, self._diagnostics.publisher,
                           self._parameter_announcer.publisher], logger=self.get_logger())
-        second = f'; {self._publisher_check.message} (exit {status})' if self._publisher_check.topics else ''
+        second = self._publisher_check.closing_note(status)
         self.get_logger().info(f'plant done ({loop.end_reason}): {core.step_index} steps, {sim_s:.3f} s sim in '
                                f'{wall_s:.2f} s wall{second}; summary {json.dumps(summary)}')
         if self._summary_file:

@@ -29,10 +29,10 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from skyhook_common import topics as rig
-from skyhook_common.errors import EXIT_BAD_PARAMETER, EXIT_RUNTIME_FAILURE, EXIT_SECOND_PUBLISHER, ParameterError
+from skyhook_common.errors import EXIT_BAD_PARAMETER, EXIT_RUNTIME_FAILURE, ParameterError
 from skyhook_common.node_support import ProgressReporter, refuse_unknown_parameters, run_node
 from skyhook_common.publishers import PublisherRuns
-from skyhook_common.ros import DirectReader, ServiceResponder, drop_time_source_subscription
+from skyhook_common.ros import DirectReader, PublisherCheck, ServiceResponder, drop_time_source_subscription
 from skyhook_common.topics import PLANT_STATE
 from skyhook_recording import BagError, BagWriter, OfferedQos, leading_time_ns, message_type
 from skyhook_recording.config import (
@@ -155,7 +155,7 @@ class Recorder(Node):
         self._last_status = time.monotonic()
         self._last_status_count = 0
         self.failed: str | None = None
-        self.second_publishers: list[str] = []     # per-step topics where two publishers' messages interleaved
+        self.publisher_check = PublisherCheck(self)     # reporting only: each per-step _Topic keeps its runs
         self.get_logger().info(f'recording {len(self.topics)} topics into {self.writer.path} '
                                f'(log time: {LOG_TIME_NOTE[self.clock.use_sim_time]})')
         if self.live is not None:
@@ -232,7 +232,7 @@ class Recorder(Node):
             if self.live is not None:
                 self.live.stop()
         self._finish()
-        return EXIT_SECOND_PUBLISHER if self.second_publishers else 0
+        return self.publisher_check.exit_code(0)
 
     def _take(self, topic: _Topic, out: list[Received]) -> None:
         handle = topic.subscription.handle
@@ -253,14 +253,10 @@ class Recorder(Node):
     def _second_publisher(self, topic: _Topic, sequence: int) -> None:
         """Two publishers' messages interleave on a per-step topic (skyhook_common.publishers): said once,
         recorded as they came, counted in the bag, exit 4 at the end; sequence gaps no longer mean loss."""
-        self.second_publishers.append(topic.bag_name)
+        self.publisher_check.shown(topic.bag_name, sequence)
         topic.single_publisher = False
         self.gaps.lost.pop(topic.name, None)
         self.gaps.before_first.pop(topic.name, None)
-        self.get_logger().error(f'second publisher on {topic.bag_name}: the messages of two publishers interleave '
-                                f'(publication sequence number {sequence} continues a run other than the last '
-                                f'message\'s); recording them as they come, and exiting with code '
-                                f'{EXIT_SECOND_PUBLISHER} once stopped')
 
     def _record_round(self) -> int:
         """Take what is waiting (clock last), write it in reception order; returns the count."""
@@ -345,11 +341,10 @@ class Recorder(Node):
         late = self.gaps.before_first
         self.writer.set_custom_data('missed_before_first', str(sum(late.values())))
         self.writer.set_custom_data('recorder', 'skyhook_analysis recorder')
-        self.writer.set_custom_data('second_publishers', ' '.join(self.second_publishers) or 'none')
+        self.writer.set_custom_data('second_publishers', self.publisher_check.status_value)
         self.writer.close()
         counts = ', '.join(f'{k} {v}' for k, v in self.writer.topic_counts().items())
-        second = (f'; second publisher on {", ".join(self.second_publishers)} (exit {EXIT_SECOND_PUBLISHER})'
-                  if self.second_publishers else '')
+        second = self.publisher_check.closing_note(self.publisher_check.exit_code(0))
         self.get_logger().info(f'bag {self.writer.path} closed: {self.writer.message_count} messages '
                                f'({counts}); {self.gaps.total} lost{second}')
         if self.live is not None:
