@@ -65,7 +65,8 @@ def test_a_flood_of_bad_road_messages_is_rejected_and_changes_nothing(clean_run,
     road that was restarted) and exits 4 at the end of its run."""
     def flood(probe):
         pub = probe.publisher(JointState, ROAD_PROFILE)
-        assert probe.wait_for(lambda: pub.get_subscription_count() >= 1, 30.0), 'the plant subscribes to the road'
+        # the probe's own /road/profile reader is one of them: the plant's is the second
+        assert probe.wait_for(lambda: pub.get_subscription_count() >= 2, 30.0), 'the plant subscribes to the road'
         assert probe.wait_for(lambda: probe.messages.raw[ROAD_PROFILE], 30.0), 'the road has begun'
         for i in range(FLOOD):
             msg = JointState(name=['road'], position=[float('nan')], velocity=[0.0])
