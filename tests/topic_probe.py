@@ -42,10 +42,12 @@ class TopicProbe:
     probe slower than the plant would make the plant's exit flush run out.
     `on_message(topic, msg)`, if given, runs in the reader thread for every message
     (a test-side controller answers states there), and then messages are deserialized
-    as they arrive.
+    as they arrive. With `newest_only`, on_message sees only the newest of the messages
+    waiting on a topic, as the rig's controller answers only the newest state: a slow
+    test process then does not fall further behind a plant that runs free.
     """
 
-    def __init__(self, topics: dict, name: str = 'test_probe', on_message=None):
+    def __init__(self, topics: dict, name: str = 'test_probe', on_message=None, newest_only: bool = False):
         self._context = rclpy.Context()
         rclpy.init(context=self._context)
         self.node = Node(name, context=self._context)
@@ -55,6 +57,7 @@ class TopicProbe:
         self.messages = _Decoded(topics) if raw else {topic: [] for topic in topics}
         self._reader = DirectReader(self.node, self._subs.values())
         self._on_message = on_message
+        self._newest_only = newest_only
         self._running = True
         self._thread = threading.Thread(target=self._loop, daemon=True)
         self._thread.start()
@@ -68,9 +71,14 @@ class TopicProbe:
                     while (data := self._reader.take(sub)) is not None:
                         store.append(data)
                     continue
+                store, newest = self.messages[topic], None
                 while (msg := self._reader.take(sub)) is not None:
-                    self.messages[topic].append(msg)
-                    self._on_message(topic, msg)
+                    store.append(msg)
+                    if not self._newest_only:
+                        self._on_message(topic, msg)
+                    newest = msg
+                if self._newest_only and newest is not None:
+                    self._on_message(topic, newest)
 
     def publisher_count(self, topic: str) -> int:
         """Publishers matched by the probe's subscription of `topic`."""

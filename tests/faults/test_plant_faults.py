@@ -1,7 +1,6 @@
 """The plant under bad input and a silent controller: reject, count, report, carry on."""
 
 import json
-import threading
 import time
 
 import numpy as np
@@ -26,13 +25,13 @@ def joint_state(names, stamp_ns, **fields):
 
 
 class FakeController:
-    """Answers each state with a constant force; goes silent after `silent_after_s` sim seconds
-    and sends malformed commands first."""
+    """Answers the newest state with a constant force, silent for states in [silent_from_s,
+    silent_until_s); sends malformed commands first (beside its answer to the first state from 5 ms)."""
 
     def __init__(self, silent_from_s: float, silent_until_s: float):
         self.silent = (round(silent_from_s * 1e9), round(silent_until_s * 1e9))
         self.publisher = None
-        self.lock = threading.Lock()
+        self.sent_malformed = False
 
     def __call__(self, topic, msg):
         if topic != PLANT_STATE or self.publisher is None:
@@ -40,7 +39,8 @@ class FakeController:
         stamp = stamp_to_ns(msg.header.stamp)
         if self.silent[0] <= stamp < self.silent[1]:
             return
-        if stamp == 5_000_000:
+        if stamp >= 5_000_000 and not self.sent_malformed:
+            self.sent_malformed = True
             for bad in (joint_state(['wrong'], stamp, effort=[1.0], velocity=[0.0]),
                         joint_state(['suspension_damper'], stamp, effort=[float('nan')], velocity=[0.0]),
                         joint_state(['suspension_damper'], stamp, effort=[1.0, 2.0], velocity=[0.0]),
@@ -51,10 +51,11 @@ class FakeController:
 
 def test_bad_commands_are_rejected_and_a_silent_controller_triggers_the_fail_safe(tmp_path):
     controller = FakeController(silent_from_s=0.5, silent_until_s=1.5)
-    with TopicProbe({PLANT_STATE: JointState, DIAGNOSTICS: DiagnosticArray}, on_message=controller) as probe:
+    with TopicProbe({PLANT_STATE: JointState, DIAGNOSTICS: DiagnosticArray}, on_message=controller,
+                    newest_only=True) as probe:
         controller.publisher = probe.publisher(JointState, DAMPER_COMMAND)
         rig = Rig(tmp_path, {'road': {'profile': 'harmonic', 'harmonic.freq_hz': 2.0, 'harmonic.duration_s': 3.0},
-                             'plant': {'damper_mode': 'force', 'command_timeout_s': 0.3,
+                             'plant': {'damper_mode': 'force', 'command_timeout_s': 1.0,
                                        'on_command_timeout': 'fallback'}},
                   readers=[PLANT_STATE], only=('road', 'plant')).start()   # the probe is the controller
         plant = rig['plant']

@@ -53,9 +53,10 @@ def test_diagnostics_carry_the_sim_time_of_their_publication(recorded_rig):
     for node, status in NODES.items():
         seen = stamps.get(f'{DIAGNOSTICS} {status}', [])
         assert seen and seen == sorted(seen) and seen[-1] > 0, (node, seen)
-    # stamp 0 only before the node had seen the run: the road no /clock, the analysis no state
+    # stamp 0 only before the node had seen the run go on: the road no /clock, the analysis
+    # no state or only the first one (stamped 0)
     assert all(v['clock_s'] == '0.000000' for v in unset.get(f'{DIAGNOSTICS} {NODES["road"]}', []))
-    assert all(v[f'received {PLANT_STATE}'] == '0' for v in unset.get(f'{DIAGNOSTICS} {NODES["analysis"]}', []))
+    assert all(v[f'received {PLANT_STATE}'] in ('0', '1') for v in unset.get(f'{DIAGNOSTICS} {NODES["analysis"]}', []))
     # the road stamps its newest /clock, the analysis its newest state
     assert set(stamps[f'{DIAGNOSTICS} {NODES["road"]}']) <= clocks
     assert set(stamps[f'{DIAGNOSTICS} {NODES["analysis"]}']) <= states

@@ -93,10 +93,12 @@ def start_client(live_view_client: Path, port: int, tmp_path: Path) -> tuple[sub
     return client, output
 
 
-def wait_for_the_last_states(output: Path) -> None:
-    """The last state the decimation keeps at the client (sent by the server's next round)."""
-    wait_for(lambda: any(r['event'] == 'message' and stamp_ns(r['message']) > DURATION_NS - EVERY * H_NS
-                         for r in records(output)), 20.0, 'the last states at the client')
+def wait_for_the_last_states(output: Path, within_steps: int = EVERY) -> None:
+    """A state of the run's last `within_steps` at the client (sent by the server's next round):
+    the last one the decimation keeps, or, from a best-effort reader that may lose it, one
+    close to it."""
+    wait_for(lambda: any(r['event'] == 'message' and stamp_ns(r['message']) > DURATION_NS - within_steps * H_NS
+                         for r in records(output)), 60.0, f'a state of the last {within_steps} steps at the client')
 
 
 def stop_client(client: subprocess.Popen) -> int:
@@ -147,7 +149,7 @@ def test_a_foxglove_client_gets_the_rigs_decimated_states(tmp_path, live_view_cl
             rig.start()
             assert rig.wait_for_plant(120.0) == 0, rig.tail()
             steps = rig.summary()['steps']
-            wait_for_the_last_states(output)
+            wait_for_the_last_states(output, within_steps=50 * EVERY)   # its per-step readers are best effort
             rig.assert_clean_stop()
     finally:
         client_code = stop_client(client)

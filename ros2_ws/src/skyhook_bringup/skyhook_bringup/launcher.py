@@ -350,6 +350,9 @@ def run(args, stops: StopRequests) -> int:
             params['recorder']['ready_topics'] = ['/damper/command']
         if live_view_params is not None:     # the recorder takes every message anyway: no extra reader
             params['recorder'].update(recorder_live_view(live_view_params))
+    plant_summary = out / 'logs' / 'plant-summary.json'
+    plant_summary.unlink(missing_ok=True)
+    params[PLANT.name].setdefault('summary_file', str(plant_summary.resolve()))
     params['analysis'].setdefault('report_dir', str(out.resolve()))
     params['analysis'].setdefault('use_sim_time', True)
     if link_options is not None:
@@ -414,7 +417,7 @@ def run(args, stops: StopRequests) -> int:
             progress.update(clock.sim_time_s)
             time.sleep(0.1)
         if not stops:
-            progress.update(clock.sim_time_s, force=True)
+            progress.update(max(clock.sim_time_s, _summary_sim_time_s(plant_summary)), force=True)
             progress.close()
             if plant.returncode not in (0, EXIT_SECOND_PUBLISHER):     # a second publisher: the run is complete
                 _check_processes([plant], recorder_lost)
@@ -576,6 +579,15 @@ def _check_processes(processes, recorder_lost: bool) -> bool:
                   'the rig goes on without recording', file=sys.stderr)
         recorder_lost = True
     return recorder_lost
+
+
+def _summary_sim_time_s(summary: Path) -> float:
+    """The sim time the plant ran to, from its summary file (0 without one): the progress bar's
+    last line, which the best-effort /clock reader may not have seen."""
+    try:
+        return float(json.loads(summary.read_text(encoding='utf-8'))['sim_time_s'])
+    except (OSError, ValueError, KeyError, TypeError):
+        return 0.0
 
 
 def _second_publisher_reason(log_path: Path) -> str:
