@@ -135,7 +135,8 @@ def test_an_unknown_parameter_in_the_config_is_refused_before_any_node(launch_fi
 
 
 def test_a_loop_node_that_fails_shuts_the_rig_down_and_says_which(launch_file):
-    """OnProcessExit on road, plant and controller: exit 0 changes nothing, any other code ends the launch."""
+    """OnProcessExit on road, plant and controller: exit 0 changes nothing, exit 4 (a second publisher, the
+    run completed) only says so, any other code ends the launch."""
     *declared, opaque = launch_file.generate_launch_description().args[0]
     defaults = {a.args[0]: a.kwargs['default_value'] for a in declared}
     actions = opaque.kwargs['function'](types.SimpleNamespace(launch_configurations=defaults))
@@ -150,6 +151,8 @@ def test_a_loop_node_that_fails_shuts_the_rig_down_and_says_which(launch_file):
     log, shutdown = on_exit(types.SimpleNamespace(returncode=2), None)
     assert log.kwargs['msg'] == 'error: plant exited with code 2: stopping the rig (see its output above)'
     assert shutdown.kwargs['event'].kwargs['reason'].startswith('plant exited with code 2')
+    [log] = on_exit(types.SimpleNamespace(returncode=4), None)
+    assert log.kwargs['msg'].startswith('error: plant saw a second publisher on a rig topic (exit 4; '), log.kwargs
 
 
 def test_live_view_starts_the_live_view_beside_the_rig_with_its_port(launch_file):

@@ -45,6 +45,7 @@ from skyhook_bringup.rig_plan import (
     recorder_live_view,
 )
 from skyhook_common.delay_models import MODEL_NAMES
+from skyhook_common.errors import EXIT_SECOND_PUBLISHER
 from skyhook_common.topics import CLOCK, in_namespace, normalize_namespace
 
 ARGUMENTS = [
@@ -85,11 +86,16 @@ def _shut_down_on_failure(name: str):
     """OnProcessExit handler: a loop node (road, plant, controller) that fails ends the rig.
 
     Without it the others wait on: a plant that refuses its parameters left the road to
-    time out after 30 s and the analysis and the controller idling until Ctrl-C.
+    time out after 30 s and the analysis and the controller idling until Ctrl-C. A node
+    that saw a second publisher (exit 4) has completed its run: the rig finishes as usual
+    (the analysis writes its report), and the line says why the code is not 0.
     """
     def on_exit(event, _context):
         if event.returncode == 0:
             return None
+        if event.returncode == EXIT_SECOND_PUBLISHER:
+            return [LogInfo(msg=f'error: {name} saw a second publisher on a rig topic (exit {EXIT_SECOND_PUBLISHER}; '
+                                'its error line above names the topic); its run completed')]
         reason = f'{name} exited with code {event.returncode}: stopping the rig (see its output above)'
         return [LogInfo(msg=f'error: {reason}'), EmitEvent(event=Shutdown(reason=reason))]
     return on_exit
