@@ -61,5 +61,6 @@ def analyse_replayed_bag(bag: Path, out: Path, **analysis_parameters) -> dict:
                          {'bag': str(bag), 'topics': played, 'rate': 4.0,
                           'wait_for_subscribers_s': 30.0, 'reply_timeout_s': 60.0})
     assert replay.wait(120) == 0, replay.log_text()[-2000:]
+    assert 'too few subscribers' not in replay.log_text(), 'the replay waited out its time for a reader'
     assert analysis.wait(180) == 0, analysis.log_text()[-2000:]
     return json.loads((out / 'analysis.json').read_text())

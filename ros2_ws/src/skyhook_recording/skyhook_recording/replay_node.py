@@ -144,10 +144,13 @@ class Replay(Node):
     # -- waiting helpers --------------------------------------------------------------------
 
     def _wait_for_subscribers(self) -> None:
-        """Wait until each played topic has min_subscribers (and /clock one) subscribers."""
+        """Wait until each played topic has min_subscribers subscribers.
+
+        Not for a /clock reader: the rig's nodes take their time from the message stamps
+        and have none (drop_time_source_subscription), so the wait would always run out;
+        a node that follows /clock takes the next tick.
+        """
         wanted = {pub: self.config.min_subscribers for pub in self.publishers_by_topic.values()}
-        if self.clock_pub is not None:
-            wanted[self.clock_pub] = min(1, self.config.min_subscribers)
         deadline = time.monotonic() + self.config.wait_for_subscribers_s
         next_check = 0.0
         while time.monotonic() < deadline and not self._stop:
