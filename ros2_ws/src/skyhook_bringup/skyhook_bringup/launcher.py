@@ -350,9 +350,10 @@ def run(args, stops: StopRequests) -> int:
             params['recorder']['ready_topics'] = ['/damper/command']
         if live_view_params is not None:     # the recorder takes every message anyway: no extra reader
             params['recorder'].update(recorder_live_view(live_view_params))
-    plant_summary = out / 'logs' / 'plant-summary.json'
-    plant_summary.unlink(missing_ok=True)
-    params[PLANT.name].setdefault('summary_file', str(plant_summary.resolve()))
+    summary_file = params[PLANT.name].setdefault('summary_file', str((out / 'logs' / 'plant-summary.json').resolve()))
+    plant_summary = Path(summary_file) if summary_file else None      # '': the user asked for none
+    if plant_summary is not None:
+        plant_summary.unlink(missing_ok=True)     # this run's, not an earlier one's
     params['analysis'].setdefault('report_dir', str(out.resolve()))
     params['analysis'].setdefault('use_sim_time', True)
     if link_options is not None:
@@ -581,9 +582,11 @@ def _check_processes(processes, recorder_lost: bool) -> bool:
     return recorder_lost
 
 
-def _summary_sim_time_s(summary: Path) -> float:
+def _summary_sim_time_s(summary: Path | None) -> float:
     """The sim time the plant ran to, from its summary file (0 without one): the progress bar's
     last line, which the best-effort /clock reader may not have seen."""
+    if summary is None:
+        return 0.0
     try:
         return float(json.loads(summary.read_text(encoding='utf-8'))['sim_time_s'])
     except (OSError, ValueError, KeyError, TypeError):
