@@ -281,7 +281,7 @@ def _parse_override(text: str):
         name, value = rest.split('=', 1)
     except ValueError:
         raise LaunchError(f"override '{text}' is not NODE:NAME=VALUE") from None
-    return node, name, yaml.safe_load(value)
+    return node, name, yaml.safe_load(value) if value else ''    # NAME= is the empty string, as with ros2 run's -p
 
 
 def main(argv=None) -> int:
