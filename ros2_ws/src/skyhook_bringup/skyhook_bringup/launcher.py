@@ -420,8 +420,7 @@ def run(args, stops: StopRequests) -> int:
         if not stops:
             progress.update(max(clock.sim_time_s, _summary_sim_time_s(plant_summary)), force=True)
             progress.close()
-            if plant.returncode not in (0, EXIT_SECOND_PUBLISHER):     # a second publisher: the run is complete
-                _check_processes([plant], recorder_lost)
+            _check_processes([plant], recorder_lost)     # raises if it failed (exit 4: its run is complete)
             # The analysis node finishes by itself once the plant has gone: last dwell, report.
             print('analysis: measuring the last dwell and writing the report', file=sys.stderr)
             report_deadline = time.monotonic() + REPORT_TIMEOUT_S
