@@ -63,9 +63,10 @@ class LauncherProcess:
 
     def nodes_left(self) -> list[str]:
         """The rig's node processes still running (they all read this run's params.yaml)."""
-        listed = subprocess.run(['pgrep', '-af', f'--ros-args .*{self.out}/params.yaml'], capture_output=True,
-                                text=True).stdout
-        return [line for line in listed.splitlines() if line.strip()]
+        listed = subprocess.run(['pgrep', '-af', '--', f'--ros-args .*{self.out}/params.yaml'], capture_output=True,
+                                text=True)
+        assert listed.returncode in (0, 1), f'pgrep failed: {listed.stderr}'     # 1: no process matched
+        return [line for line in listed.stdout.splitlines() if line.strip()]
 
 
 def _tail(path: Path, chars: int) -> str:
