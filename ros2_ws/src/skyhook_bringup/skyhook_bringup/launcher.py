@@ -138,12 +138,14 @@ class ClockWatch:
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from rosgraph_msgs.msg import Clock
 
+        from skyhook_common.dds_profile import apply_rig_profile
         from skyhook_common.ros import DirectReader, ignore
         from skyhook_common.stamps import stamp_to_ns
         from skyhook_common.topics import CLOCK, in_namespace
         self._rclpy = rclpy
         self._stamp_to_ns = stamp_to_ns
         self._context = rclpy.Context()
+        apply_rig_profile()      # the nodes' profile (they inherit the variable)
         rclpy.init(context=self._context)
         self.node = Node('_rig_launcher', context=self._context)
         self._sub = self.node.create_subscription(Clock, in_namespace(CLOCK, namespace), ignore,

@@ -18,6 +18,7 @@ from rclpy.qos import qos_profile_parameter_events
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import TimeReference
 
+from skyhook_common.dds_profile import apply_rig_profile
 from skyhook_common.errors import EXIT_BAD_PARAMETER, EXIT_RUNTIME_FAILURE, ParameterError
 from skyhook_common.parameter_names import check_given_parameters, own_parameter_names
 from skyhook_common.realtime import RealtimeOutcome, RealtimeRequest, apply_realtime, rt_throttling
@@ -49,9 +50,11 @@ class StopFlag:
 
 
 def init_ros(args=None) -> StopFlag:
-    """rclpy.init with the nodes' own signal handling (loops check the returned flag)."""
+    """rclpy.init with the nodes' own signal handling (loops check the returned flag) and the
+    rig's Fast DDS profile (dds_profile) unless the user has one."""
     global _ros_argv
     _ros_argv = list(sys.argv if args is None else args)
+    apply_rig_profile()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     return StopFlag()
 
@@ -181,9 +184,10 @@ def flush_publishers(publishers, timeout_s: float = 5.0, logger=None) -> list[st
 
     Returns as soon as all is acknowledged, after timeout_s at most in all (one deadline
     for every publisher: a subscriber that died without leaving the graph, e.g. a killed
-    recorder, never acknowledges, and must not cost timeout_s per publisher). The timeout
-    is longer than Fast DDS's 3 s heartbeat period, so a sample the transport dropped
-    near the end is still repaired; the publishers' repairs run in parallel meanwhile.
+    recorder, never acknowledges, and must not cost timeout_s per publisher). Readers
+    acknowledge at a writer's heartbeat (every 0.1 s with the rig's profile, dds_profile);
+    the timeout is longer than Fast DDS's stock 3 s period too, so a sample the transport
+    dropped near the end is still repaired; the publishers' repairs run in parallel.
 
     Returns the topics whose readers did not acknowledge everything in time; with a
     logger, says so in one warning (a reader may then miss the last messages).
