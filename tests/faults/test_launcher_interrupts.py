@@ -25,8 +25,7 @@ class Launcher(LauncherProcess):
 
     def kill_node(self, executable: str) -> None:
         """SIGKILL the rig's node of that executable (the way a crash ends it)."""
-        listed = subprocess.run(['pgrep', '-f', f'{executable} --ros-args .*{self.out}/params.yaml'],
-                                capture_output=True, text=True).stdout.split()
+        listed = [line.split()[0] for line in self.nodes_left() if f'{executable} --ros-args' in line]
         assert listed, f'no {executable} process'
         subprocess.run(['kill', '-KILL', listed[0]], check=True)
 

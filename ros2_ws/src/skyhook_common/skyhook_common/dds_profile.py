@@ -1,15 +1,15 @@
 """The rig's Fast DDS profile (fastdds_profile.xml), for every rig node unless the user has one.
 
-Two of Fast DDS's periods cost the rig seconds per run. A participant announces itself
-every 3 s, and a node started after another learned of it only then: the plant waited
-about 3 s for peers that were already running. A reliable writer's heartbeat, which its
-readers answer with acknowledgements and repair requests, also comes every 3 s: a node
-waited that long before exiting until its readers had acknowledged its last messages,
-and a sample the transport dropped came again that late. The profile shortens the two
-periods to 0.5 s and 0.1 s. It is applied by pointing Fast DDS's profiles variable at it
-before rclpy starts, and only when the middleware is Fast DDS and the user has not
-chosen a profile of their own (the variable set, or DEFAULT_FASTRTPS_PROFILES.xml in the
-working directory, which Fast DDS loads by itself).
+Two of Fast DDS's periods, 3 s each by default, bound how long the rig waits. A node
+started after another learns of it at that other's next participant announcement, so
+the plant waited for peers already running. Readers acknowledge, and ask for what the
+transport dropped, at a reliable writer's next heartbeat, so a node waited for its
+readers' acknowledgements before exiting, and a lost sample came again that late. The
+profile shortens the two periods to 0.5 s and 0.1 s (docs/design.md, QoS). It is applied
+by pointing Fast DDS's profiles variable at it before rclpy starts, and only when the
+middleware is Fast DDS and the user has not chosen a profile of their own (the variable
+set, or DEFAULT_FASTRTPS_PROFILES.xml in the working directory, which Fast DDS loads by
+itself).
 """
 
 from __future__ import annotations
